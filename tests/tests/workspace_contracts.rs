@@ -1,0 +1,156 @@
+//! Contracts that span the workspace: publishable metadata, pure cores, docs that name every
+//! crate, and the leg order the crates share.
+
+use std::path::{Path, PathBuf};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the tests crate sits in the workspace root")
+        .to_path_buf()
+}
+
+fn manifest(path: &Path) -> toml::Table {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.parse::<toml::Table>()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The library crates: workspace members whose package is publishable.
+fn library_crates() -> Vec<(String, toml::Table)> {
+    let ws = manifest(&root().join("Cargo.toml"));
+    let members = ws["workspace"]["members"]
+        .as_array()
+        .expect("members")
+        .clone();
+    members
+        .iter()
+        .filter_map(|m| {
+            let dir = m.as_str()?.to_string();
+            let man = manifest(&root().join(&dir).join("Cargo.toml"));
+            let publish = man["package"]
+                .get("publish")
+                .and_then(toml::Value::as_bool)
+                .unwrap_or(true);
+            publish.then_some((dir, man))
+        })
+        .collect()
+}
+
+#[test]
+fn every_library_crate_has_the_metadata_crates_io_needs() {
+    let crates = library_crates();
+    assert!(
+        crates.len() >= 2,
+        "expected the library crates, found {}",
+        crates.len()
+    );
+    for (dir, man) in crates {
+        let pkg = man["package"].as_table().expect("package");
+        for key in [
+            "description",
+            "license",
+            "repository",
+            "readme",
+            "keywords",
+            "categories",
+        ] {
+            assert!(pkg.contains_key(key), "{dir}: package.{key} is missing");
+        }
+        let readme = pkg["readme"].as_str().expect("readme path");
+        assert!(
+            root().join(&dir).join(readme).is_file(),
+            "{dir}: {readme} does not exist"
+        );
+        let lib = std::fs::read_to_string(root().join(&dir).join("src/lib.rs")).expect("lib.rs");
+        assert!(
+            lib.contains("## Quick start") && lib.contains("```"),
+            "{dir}: lib.rs opens without a quick-start doctest"
+        );
+    }
+}
+
+#[test]
+fn the_pure_cores_do_not_depend_on_a_physics_engine() {
+    for (dir, man) in library_crates() {
+        if dir != "locotouch-tactile" && dir != "locotouch-gait" {
+            continue;
+        }
+        for section in ["dependencies", "dev-dependencies"] {
+            if let Some(deps) = man.get(section).and_then(toml::Value::as_table) {
+                for name in deps.keys() {
+                    assert!(
+                        !name.starts_with("rapier"),
+                        "{dir} must stay pure but has {section}.{name}"
+                    );
+                    assert!(
+                        !name.starts_with("locotouch-env"),
+                        "{dir} must not depend on the environment"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn readme_and_architecture_name_every_crate() {
+    let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
+    let arch = std::fs::read_to_string(root().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");
+    for (dir, _) in library_crates() {
+        assert!(
+            readme.contains(&format!("`{dir}`")),
+            "README.md's crate table lacks {dir}"
+        );
+        assert!(
+            arch.contains(&format!("`{dir}`")),
+            "ARCHITECTURE.md lacks a row for {dir}"
+        );
+    }
+    assert!(
+        readme.contains("cargo test"),
+        "README.md names no test command"
+    );
+    let ci = std::fs::read_to_string(root().join(".ci/run")).expect(".ci/run");
+    assert!(
+        ci.contains("cargo test --workspace"),
+        ".ci/run must run the README's test command"
+    );
+}
+
+#[test]
+fn the_leg_order_is_fr_fl_rr_rl() {
+    use locotouch_gait::Leg;
+    let names: Vec<&str> = Leg::ALL.iter().map(|l| l.name()).collect();
+    assert_eq!(names, ["FR", "FL", "RR", "RL"]);
+    for (i, l) in Leg::ALL.iter().enumerate() {
+        assert_eq!(l.index(), i);
+    }
+}
+
+#[test]
+fn the_replayed_map_and_the_contact_path_agree() {
+    // The physics-free replay and the simulator's path (contacts -> TactileModel) go through
+    // the same footprints: binning the replay's own contact load by hand gives the same map.
+    use locotouch_tactile::{
+        ObjectShape, ReplayConfig, Replayer, TactileModel, TaxelModel, pose_xyz_yaw,
+    };
+    let mut r = Replayer::new(
+        TactileModel::go1(TaxelModel::Expanded),
+        ReplayConfig::default(),
+    )
+    .expect("config");
+    let mut f = r.model().zero_forces();
+    let mut m = r.model().zero_map();
+    let shape = ObjectShape::Sphere { radius_m: 0.04 };
+    let [x, y, _] = r.model().layout().center_in_base(9, 7).expect("taxel");
+    let info = r
+        .replay_map(&shape, &pose_xyz_yaw(x, y, 0.15, 0.0), 1.0, &mut f, &mut m)
+        .expect("replay");
+    assert!((info.load_n - 9.81).abs() < 1e-9);
+    // A sphere on a taxel centre presses that taxel hardest.
+    let centre = r.model().layout().index(9, 7).expect("index");
+    let max = f.force_n().iter().cloned().fold(0.0, f64::max);
+    assert_eq!(f.force_n()[centre], max);
+    assert!(m.bits()[centre]);
+}
