@@ -71,9 +71,9 @@ fn every_library_crate_has_the_metadata_crates_io_needs() {
 }
 
 #[test]
-fn the_pure_cores_do_not_depend_on_a_physics_engine() {
+fn the_pure_cores_and_the_policy_do_not_depend_on_a_physics_engine() {
     for (dir, man) in library_crates() {
-        if dir != "locotouch-tactile" && dir != "locotouch-gait" {
+        if !["locotouch-tactile", "locotouch-gait", "locotouch-policy"].contains(&dir.as_str()) {
             continue;
         }
         for section in ["dependencies", "dev-dependencies"] {

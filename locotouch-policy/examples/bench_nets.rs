@@ -1,0 +1,144 @@
+//! Times the network rows of the policy benchmark and prints one line per row,
+//! `<name> <microseconds>` (median over repetitions). The same shapes are timed for the CPU
+//! peers by `scripts/peer_bench.py` (ONNX Runtime for inference, JAX for the PPO update).
+//!
+//! ```text
+//! cargo run --release -p locotouch-policy --example bench_nets -- --threads 1
+//! ```
+
+use std::time::Instant;
+
+use clap::Parser;
+use locotouch_policy::{
+    ActorCritic, ActorCriticConfig, Module, Par, Ppo, PpoConfig, Rollout, Student, StudentCache,
+    StudentConfig, StudentRuntime, Threads, masked_mse,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Network benchmark.
+#[derive(Parser, Debug)]
+struct Args {
+    /// Threads for the matrix products.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Scale the repetition counts.
+    #[arg(long, default_value_t = 1.0)]
+    reps: f64,
+}
+
+fn median_us(reps: usize, mut f: impl FnMut()) -> f64 {
+    f(); // warm-up
+    let mut t: Vec<f64> = (0..reps.max(3))
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    let par: Par = if args.threads <= 1 {
+        Threads::Single.par()
+    } else {
+        Threads::Count(args.threads).par()
+    };
+    let reps = |n: f64| (n * args.reps).ceil() as usize;
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut teacher = ActorCritic::new(ActorCriticConfig::default())?;
+    let obs1: Vec<f32> = (0..348).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let mut out1 = vec![0.0f32; 12];
+    let us = median_us(reps(2000.0), || {
+        teacher
+            .act_inference(&obs1, 1, &mut out1, par)
+            .expect("shapes")
+    });
+    println!("teacher_forward_b1 {us:.1}");
+    let big: Vec<f32> = (0..4096 * 348)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let mut out = vec![0.0f32; 4096 * 12];
+    let us = median_us(reps(20.0), || {
+        teacher
+            .act_inference(&big, 4096, &mut out, par)
+            .expect("shapes")
+    });
+    println!("teacher_forward_b4096 {us:.1}");
+
+    // One PPO mini-batch of 4096 samples: actor and critic forward, losses, backward, Adam.
+    let cfg = PpoConfig {
+        epochs: 1,
+        minibatches: 1,
+        steps_per_env: 1,
+        ..PpoConfig::default()
+    };
+    let mut ppo = Ppo::new(cfg, ActorCritic::new(ActorCriticConfig::default())?)?;
+    let n = 4096;
+    let mut r = Rollout {
+        steps: 1,
+        envs: n,
+        ..Rollout::default()
+    };
+    r.obs = big.clone();
+    r.critic_obs = big.clone();
+    r.actions = (0..n * 12).map(|_| rng.random_range(-1.0..1.0)).collect();
+    r.means = vec![0.0; n * 12];
+    ppo.policy.act_inference(&r.obs, n, &mut r.means, par)?;
+    r.log_std = ppo.policy.head.log_std.value.clone();
+    r.log_probs = vec![0.0; n];
+    ppo.policy
+        .head
+        .log_prob(&r.means, &r.actions, &mut r.log_probs);
+    r.values = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    r.returns = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    r.advantages = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    r.rewards = vec![0.0; n];
+    r.dones = vec![false; n];
+    r.time_outs = vec![false; n];
+    let mut shuffle = ChaCha8Rng::seed_from_u64(1);
+    let us = median_us(reps(10.0), || {
+        ppo.update(&r, &mut shuffle, par).expect("update");
+    });
+    println!("ppo_update_b4096 {us:.1}");
+
+    // Student: one control step at batch 1, and one training step on 16 sequences of 50 steps.
+    let student = Student::new(StudentConfig::default())?;
+    let mut rt = StudentRuntime::new(student.clone(), 1, par)?;
+    let prop: Vec<f32> = (0..270).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let tac: Vec<f32> = (0..442)
+        .map(|_| if rng.random::<f32>() < 0.1 { 1.0 } else { 0.0 })
+        .collect();
+    let mut act = vec![0.0f32; 12];
+    let us = median_us(reps(1000.0), || {
+        rt.step(&prop, &tac, &mut act).expect("shapes")
+    });
+    println!("student_step_b1 {us:.1}");
+    let (t, b) = (50, 16);
+    let mut s = student;
+    let props: Vec<f32> = (0..t * b * 270)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let tacs: Vec<f32> = (0..t * b * 442)
+        .map(|_| if rng.random::<f32>() < 0.1 { 1.0 } else { 0.0 })
+        .collect();
+    let labels: Vec<f32> = (0..t * b * 12)
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
+    let mask = vec![1.0f32; t * b];
+    let mut opt = locotouch_policy::Adam::new(locotouch_policy::AdamConfig::adamw(5e-4), &s);
+    let mut cache = StudentCache::default();
+    let us = median_us(reps(3.0), || {
+        s.zero_grad();
+        s.forward(&props, &tacs, t, b, None, &mut cache, par)
+            .expect("shapes");
+        let (_, g) = masked_mse(cache.actions(), &labels, &mask, 12);
+        s.backward(&mut cache, &g, par).expect("shapes");
+        opt.step(&mut s);
+    });
+    println!("student_train_t50_b16 {us:.1}");
+    Ok(())
+}

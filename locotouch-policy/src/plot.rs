@@ -1,0 +1,90 @@
+//! Training-curve figures (feature `plot`).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+use crate::error::{PolicyError, Result};
+use crate::runner::IterationLog;
+
+fn plot_err(path: &Path, e: impl std::fmt::Display) -> PolicyError {
+    PolicyError::Io {
+        path: path.display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    }
+}
+
+/// Registers the embedded font once.
+pub(crate) fn ensure_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+/// Mean return, value loss and learning rate against environment steps, as a PNG.
+pub fn training_curve(path: &Path, logs: &[IterationLog]) -> Result<()> {
+    ensure_font();
+    let pts: Vec<(f64, f64)> = logs
+        .iter()
+        .filter(|l| l.mean_return.is_finite())
+        .map(|l| (l.total_steps as f64, l.mean_return))
+        .collect();
+    let vloss: Vec<(f64, f64)> = logs
+        .iter()
+        .map(|l| (l.total_steps as f64, f64::from(l.update.value_loss)))
+        .collect();
+    let x_max = logs.last().map_or(1.0, |l| l.total_steps as f64).max(1.0);
+    let (lo, hi) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+    let (lo, hi) = if lo.is_finite() {
+        (
+            lo - 0.05 * (hi - lo).abs().max(1.0),
+            hi + 0.05 * (hi - lo).abs().max(1.0),
+        )
+    } else {
+        (-1.0, 1.0)
+    };
+    let v_hi = vloss.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-6) * 1.05;
+    let root = BitMapBackend::new(path, (1200, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let (left, right) = root.split_horizontally(600);
+    let mut c = ChartBuilder::on(&left)
+        .caption("mean episode return", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, lo..hi)
+        .map_err(|e| plot_err(path, e))?;
+    c.configure_mesh()
+        .x_desc("environment steps")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    c.draw_series(LineSeries::new(pts, BLUE.stroke_width(2)))
+        .map_err(|e| plot_err(path, e))?;
+    let mut c = ChartBuilder::on(&right)
+        .caption("value loss", ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, 0.0..v_hi)
+        .map_err(|e| plot_err(path, e))?;
+    c.configure_mesh()
+        .x_desc("environment steps")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    c.draw_series(LineSeries::new(vloss, RED.stroke_width(2)))
+        .map_err(|e| plot_err(path, e))?;
+    root.present().map_err(|e| plot_err(path, e))?;
+    Ok(())
+}

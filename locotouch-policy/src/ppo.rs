@@ -1,0 +1,590 @@
+//! PPO as rsl_rl does it: GAE with bootstrapping on time-outs, clipped surrogate, clipped value
+//! loss, entropy bonus, epochs of shuffled mini-batches, a learning rate adapted to a KL target
+//! and global gradient-norm clipping. The pieces are pure functions on slices.
+
+use rand::Rng;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use crate::actor_critic::ActorCritic;
+use crate::distributions::kl_divergence;
+use crate::error::{PolicyError, Result};
+use crate::optim::{Adam, AdamConfig};
+use crate::param::Module;
+use crate::tensor::Par;
+
+/// How the learning rate moves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// Constant.
+    Fixed,
+    /// rsl_rl's rule: divide by 1.5 when KL > 2 target, multiply by 1.5 when KL < target / 2,
+    /// within [1e-5, 1e-2].
+    Adaptive {
+        /// The KL target. Default 0.01.
+        kl_target: f32,
+    },
+}
+
+/// PPO hyper-parameters; defaults are the LocoTouch teacher's (rsl_rl).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Ratio clip epsilon (also the value clip). Default 0.2.
+    pub clip: f32,
+    /// Value-loss coefficient. Default 1.0.
+    pub value_coef: f32,
+    /// Clip the value loss around the old values. Default true.
+    pub clipped_value_loss: bool,
+    /// Entropy coefficient. Default 0.01.
+    pub entropy_coef: f32,
+    /// Passes over each rollout. Default 5.
+    pub epochs: usize,
+    /// Mini-batches per pass. Default 4.
+    pub minibatches: usize,
+    /// Steps per environment per iteration. Default 24.
+    pub steps_per_env: usize,
+    /// Initial learning rate. Default 1e-3.
+    pub learning_rate: f32,
+    /// Learning-rate schedule. Default adaptive, KL target 0.01.
+    pub schedule: LrSchedule,
+    /// Discount. Default 0.99.
+    pub gamma: f32,
+    /// GAE lambda. Default 0.95.
+    pub lambda: f32,
+    /// Global gradient-norm bound. Default 1.0.
+    pub max_grad_norm: f32,
+    /// Normalise advantages over the whole rollout. Default true.
+    pub normalize_advantages: bool,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            clip: 0.2,
+            value_coef: 1.0,
+            clipped_value_loss: true,
+            entropy_coef: 0.01,
+            epochs: 5,
+            minibatches: 4,
+            steps_per_env: 24,
+            learning_rate: 1e-3,
+            schedule: LrSchedule::Adaptive { kl_target: 0.01 },
+            gamma: 0.99,
+            lambda: 0.95,
+            max_grad_norm: 1.0,
+            normalize_advantages: true,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Checks the ranges.
+    pub fn validated(self) -> Result<Self> {
+        let bad = |name, value: f64, reason| {
+            Err(PolicyError::InvalidConfig {
+                name,
+                value,
+                reason,
+            })
+        };
+        if self.clip.is_nan() || self.clip <= 0.0 {
+            return bad("clip", f64::from(self.clip), "must be > 0");
+        }
+        if self.epochs == 0 || self.minibatches == 0 || self.steps_per_env == 0 {
+            return bad("epochs/minibatches/steps_per_env", 0.0, "must be >= 1");
+        }
+        if self.learning_rate.is_nan() || self.learning_rate <= 0.0 {
+            return bad(
+                "learning_rate",
+                f64::from(self.learning_rate),
+                "must be > 0",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.lambda) {
+            return bad(
+                "gamma/lambda",
+                f64::from(self.gamma.min(self.lambda)),
+                "must be in [0, 1]",
+            );
+        }
+        if self.max_grad_norm.is_nan() || self.max_grad_norm <= 0.0 {
+            return bad(
+                "max_grad_norm",
+                f64::from(self.max_grad_norm),
+                "must be > 0",
+            );
+        }
+        Ok(self)
+    }
+}
+
+/// Generalised advantage estimation over a `[steps, envs]` rollout (row-major, step-major).
+///
+/// Follows rsl_rl: a time-out bootstraps by adding `gamma * value` to that step's reward, and
+/// every episode end (terminal or time-out) stops the recursion. `last_values` are the values
+/// of the observations after the last step. Writes advantages and returns (`A + V`).
+#[allow(clippy::too_many_arguments)]
+pub fn gae(
+    rewards: &[f32],
+    values: &[f32],
+    dones: &[bool],
+    time_outs: &[bool],
+    last_values: &[f32],
+    gamma: f32,
+    lambda: f32,
+    advantages: &mut [f32],
+    returns: &mut [f32],
+) {
+    let envs = last_values.len();
+    let steps = rewards.len() / envs.max(1);
+    let mut next_adv = vec![0.0f32; envs];
+    for t in (0..steps).rev() {
+        for e in 0..envs {
+            let i = t * envs + e;
+            let next_value = if t + 1 == steps {
+                last_values[e]
+            } else {
+                values[i + envs]
+            };
+            let not_done = if dones[i] { 0.0 } else { 1.0 };
+            let reward = rewards[i] + if time_outs[i] { gamma * values[i] } else { 0.0 };
+            let delta = reward + gamma * next_value * not_done - values[i];
+            next_adv[e] = delta + gamma * lambda * not_done * next_adv[e];
+            advantages[i] = next_adv[e];
+            returns[i] = next_adv[e] + values[i];
+        }
+    }
+}
+
+/// Normalises `x` to zero mean and unit standard deviation (population std + 1e-8).
+pub fn normalize(x: &mut [f32]) {
+    let n = x.len().max(1) as f64;
+    let mean = x.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+    let var = x
+        .iter()
+        .map(|&v| (f64::from(v) - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    let std = var.sqrt() + 1e-8;
+    x.iter_mut()
+        .for_each(|v| *v = ((f64::from(*v) - mean) / std) as f32);
+}
+
+/// The clipped surrogate loss `mean(max(-A r, -A clip(r, 1 - eps, 1 + eps)))` with
+/// `r = exp(logp - logp_old)`, and its gradient with respect to each `logp` (written to
+/// `dlogp`, already divided by the batch size).
+pub fn surrogate_loss(
+    logp: &[f32],
+    logp_old: &[f32],
+    advantages: &[f32],
+    clip: f32,
+    dlogp: &mut [f32],
+) -> f32 {
+    let n = logp.len() as f32;
+    let mut loss = 0.0f64;
+    for i in 0..logp.len() {
+        let r = (logp[i] - logp_old[i]).exp();
+        let a = advantages[i];
+        let unclipped = -a * r;
+        let clipped = -a * r.clamp(1.0 - clip, 1.0 + clip);
+        if unclipped >= clipped {
+            loss += f64::from(unclipped);
+            dlogp[i] = -a * r / n;
+        } else {
+            loss += f64::from(clipped);
+            dlogp[i] = 0.0;
+        }
+    }
+    (loss / f64::from(n)) as f32
+}
+
+/// The value loss: `mean(max((v - R)^2, (v_clip - R)^2))` with
+/// `v_clip = v_old + clip(v - v_old, -eps, eps)` when `clipped`, else `mean((v - R)^2)`; its
+/// gradient with respect to each `v` goes to `dv` (divided by the batch size).
+pub fn value_loss(
+    values: &[f32],
+    values_old: &[f32],
+    returns: &[f32],
+    clip: f32,
+    clipped: bool,
+    dv: &mut [f32],
+) -> f32 {
+    let n = values.len() as f32;
+    let mut loss = 0.0f64;
+    for i in 0..values.len() {
+        let (v, r) = (values[i], returns[i]);
+        let plain = (v - r) * (v - r);
+        if !clipped {
+            loss += f64::from(plain);
+            dv[i] = 2.0 * (v - r) / n;
+            continue;
+        }
+        let delta = v - values_old[i];
+        let vc = values_old[i] + delta.clamp(-clip, clip);
+        let cl = (vc - r) * (vc - r);
+        if plain >= cl {
+            loss += f64::from(plain);
+            dv[i] = 2.0 * (v - r) / n;
+        } else {
+            loss += f64::from(cl);
+            dv[i] = if delta.abs() < clip {
+                2.0 * (vc - r) / n
+            } else {
+                0.0
+            };
+        }
+    }
+    (loss / f64::from(n)) as f32
+}
+
+/// rsl_rl's adaptive learning-rate rule.
+pub fn adapt_learning_rate(lr: f32, kl: f32, kl_target: f32) -> f32 {
+    if kl > 2.0 * kl_target {
+        (lr / 1.5).max(1e-5)
+    } else if kl < 0.5 * kl_target && kl > 0.0 {
+        (lr * 1.5).min(1e-2)
+    } else {
+        lr
+    }
+}
+
+/// One iteration's rollout, `[steps, envs, ...]`.
+#[derive(Debug, Clone, Default)]
+pub struct Rollout {
+    /// Steps per environment.
+    pub steps: usize,
+    /// Environments.
+    pub envs: usize,
+    /// Actor observations.
+    pub obs: Vec<f32>,
+    /// Critic observations.
+    pub critic_obs: Vec<f32>,
+    /// Sampled actions.
+    pub actions: Vec<f32>,
+    /// Rewards.
+    pub rewards: Vec<f32>,
+    /// Episode ends (terminal or time-out).
+    pub dones: Vec<bool>,
+    /// Time-outs.
+    pub time_outs: Vec<bool>,
+    /// Critic values at collection.
+    pub values: Vec<f32>,
+    /// Log-probabilities of the actions at collection.
+    pub log_probs: Vec<f32>,
+    /// Action means at collection.
+    pub means: Vec<f32>,
+    /// Log standard deviation at collection.
+    pub log_std: Vec<f32>,
+    /// Advantages (after [`Ppo::compute_returns`]).
+    pub advantages: Vec<f32>,
+    /// Returns.
+    pub returns: Vec<f32>,
+}
+
+/// Figures of one PPO update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateStats {
+    /// Mean value loss.
+    pub value_loss: f32,
+    /// Mean surrogate loss.
+    pub surrogate_loss: f32,
+    /// Mean entropy.
+    pub entropy: f32,
+    /// Mean KL between the collecting and the updated policy (per mini-batch, before its step).
+    pub kl: f32,
+    /// Learning rate after the update.
+    pub learning_rate: f32,
+    /// Mean gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// The PPO algorithm around an [`ActorCritic`].
+#[derive(Debug, Clone)]
+pub struct Ppo {
+    /// Hyper-parameters.
+    pub config: PpoConfig,
+    /// The networks.
+    pub policy: ActorCritic,
+    /// The optimiser (its learning rate is the current one).
+    pub optimizer: Adam,
+    scratch: Scratch,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    idx: Vec<usize>,
+    obs: Vec<f32>,
+    critic_obs: Vec<f32>,
+    actions: Vec<f32>,
+    logp_old: Vec<f32>,
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+    v_old: Vec<f32>,
+    mu_old: Vec<f32>,
+    logp: Vec<f32>,
+    dlogp: Vec<f32>,
+    dmean: Vec<f32>,
+    dv: Vec<f32>,
+}
+
+impl Ppo {
+    /// PPO over `policy` with Adam at the configured learning rate.
+    pub fn new(config: PpoConfig, policy: ActorCritic) -> Result<Self> {
+        let config = config.validated()?;
+        let optimizer = Adam::new(
+            AdamConfig {
+                learning_rate: config.learning_rate,
+                ..AdamConfig::default()
+            },
+            &policy,
+        );
+        Ok(Self {
+            config,
+            policy,
+            optimizer,
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// Fills advantages and returns of `rollout` from `last_values`.
+    pub fn compute_returns(&self, rollout: &mut Rollout, last_values: &[f32]) {
+        let n = rollout.rewards.len();
+        rollout.advantages.resize(n, 0.0);
+        rollout.returns.resize(n, 0.0);
+        gae(
+            &rollout.rewards,
+            &rollout.values,
+            &rollout.dones,
+            &rollout.time_outs,
+            last_values,
+            self.config.gamma,
+            self.config.lambda,
+            &mut rollout.advantages,
+            &mut rollout.returns,
+        );
+        if self.config.normalize_advantages {
+            normalize(&mut rollout.advantages);
+        }
+    }
+
+    /// Epochs of shuffled mini-batch updates over `rollout`.
+    pub fn update(
+        &mut self,
+        rollout: &Rollout,
+        rng: &mut impl Rng,
+        par: Par,
+    ) -> Result<UpdateStats> {
+        let total = rollout.steps * rollout.envs;
+        let mb = (total / self.config.minibatches).max(1);
+        let (od, cd, ad) = (
+            self.policy.config.obs_dim,
+            self.policy.config.critic_obs_dim,
+            self.policy.config.actions,
+        );
+        let mut stats = UpdateStats::default();
+        let mut count = 0usize;
+        let mut s = std::mem::take(&mut self.scratch);
+        let mut idx = std::mem::take(&mut s.idx);
+        idx.clear();
+        idx.extend(0..total);
+        for _ in 0..self.config.epochs {
+            idx.shuffle(rng);
+            for chunk in idx.chunks(mb).take(self.config.minibatches) {
+                let b = chunk.len();
+                gather(&rollout.obs, od, chunk, &mut s.obs);
+                gather(&rollout.critic_obs, cd, chunk, &mut s.critic_obs);
+                gather(&rollout.actions, ad, chunk, &mut s.actions);
+                gather(&rollout.means, ad, chunk, &mut s.mu_old);
+                gather(&rollout.log_probs, 1, chunk, &mut s.logp_old);
+                gather(&rollout.advantages, 1, chunk, &mut s.adv);
+                gather(&rollout.returns, 1, chunk, &mut s.ret);
+                gather(&rollout.values, 1, chunk, &mut s.v_old);
+                let st = self.minibatch(&mut s, &rollout.log_std, b, par)?;
+                stats.value_loss += st.value_loss;
+                stats.surrogate_loss += st.surrogate_loss;
+                stats.entropy += st.entropy;
+                stats.kl += st.kl;
+                stats.grad_norm += st.grad_norm;
+                count += 1;
+            }
+        }
+        s.idx = idx;
+        self.scratch = s;
+        let k = count.max(1) as f32;
+        stats.value_loss /= k;
+        stats.surrogate_loss /= k;
+        stats.entropy /= k;
+        stats.kl /= k;
+        stats.grad_norm /= k;
+        stats.learning_rate = self.optimizer.config.learning_rate;
+        Ok(stats)
+    }
+
+    fn minibatch(
+        &mut self,
+        s: &mut Scratch,
+        log_std_old: &[f32],
+        b: usize,
+        par: Par,
+    ) -> Result<UpdateStats> {
+        let cfg = self.config.clone();
+        let ad = self.policy.config.actions;
+        self.policy.zero_grad();
+        let (actor, actor_cache, head) = self.policy.actor_parts();
+        let mean = actor.forward(&s.obs, b, actor_cache, par).to_vec();
+        let kl = kl_divergence(&s.mu_old, log_std_old, &mean, &head.log_std.value);
+        if let LrSchedule::Adaptive { kl_target } = cfg.schedule {
+            self.optimizer.config.learning_rate =
+                adapt_learning_rate(self.optimizer.config.learning_rate, kl, kl_target);
+        }
+        s.logp.resize(b, 0.0);
+        s.dlogp.resize(b, 0.0);
+        head.log_prob(&mean, &s.actions, &mut s.logp);
+        let surrogate = surrogate_loss(&s.logp, &s.logp_old, &s.adv, cfg.clip, &mut s.dlogp);
+        // d loss / d logp is dlogp; log p depends on the mean and log_std.
+        s.dmean.clear();
+        s.dmean.resize(b * ad, 0.0);
+        head.backward_log_prob(&mean, &s.actions, &s.dlogp, &mut s.dmean);
+        let entropy = head.entropy();
+        head.backward_entropy(-cfg.entropy_coef);
+        actor.backward(actor_cache, &s.dmean, None, par);
+
+        let (critic, critic_cache) = self.policy.critic_parts();
+        let values = critic.forward(&s.critic_obs, b, critic_cache, par).to_vec();
+        s.dv.resize(b, 0.0);
+        let vloss = value_loss(
+            &values,
+            &s.v_old,
+            &s.ret,
+            cfg.clip,
+            cfg.clipped_value_loss,
+            &mut s.dv,
+        );
+        s.dv.iter_mut().for_each(|g| *g *= cfg.value_coef);
+        critic.backward(critic_cache, &s.dv, None, par);
+
+        if !(surrogate.is_finite() && vloss.is_finite()) {
+            return Err(PolicyError::NonFinite {
+                what: "PPO loss",
+                iteration: self.optimizer.step as usize,
+            });
+        }
+        let grad_norm = self.policy.clip_grad_norm(cfg.max_grad_norm);
+        self.optimizer.step(&mut self.policy);
+        Ok(UpdateStats {
+            value_loss: vloss,
+            surrogate_loss: surrogate,
+            entropy,
+            kl,
+            learning_rate: 0.0,
+            grad_norm,
+        })
+    }
+}
+
+fn gather(src: &[f32], width: usize, idx: &[usize], dst: &mut Vec<f32>) {
+    dst.clear();
+    for &i in idx {
+        dst.extend_from_slice(&src[i * width..(i + 1) * width]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gae_matches_hand_computed_numbers() {
+        // One env, 3 steps, gamma 0.9, lambda 0.5, no episode end.
+        let (r, v) = ([1.0, 0.0, 2.0], [0.5, 0.4, 0.3]);
+        let mut a = [0.0; 3];
+        let mut ret = [0.0; 3];
+        gae(
+            &r,
+            &v,
+            &[false; 3],
+            &[false; 3],
+            &[1.0],
+            0.9,
+            0.5,
+            &mut a,
+            &mut ret,
+        );
+        let d2 = 2.0 + 0.9 * 1.0 - 0.3; // 2.6
+        let d1 = 0.0 + 0.9 * 0.3 - 0.4; // -0.13
+        let d0 = 1.0 + 0.9 * 0.4 - 0.5; // 0.86
+        let a2 = d2;
+        let a1 = d1 + 0.45 * a2;
+        let a0 = d0 + 0.45 * a1;
+        for (x, y) in a.iter().zip([a0, a1, a2]) {
+            assert!((x - y).abs() < 1e-6);
+        }
+        assert!((ret[0] - (a0 + 0.5)).abs() < 1e-6);
+        // A terminal at step 1 cuts the recursion; a time-out also bootstraps.
+        gae(
+            &r,
+            &v,
+            &[false, true, false],
+            &[false; 3],
+            &[1.0],
+            0.9,
+            0.5,
+            &mut a,
+            &mut ret,
+        );
+        assert!((a[1] - (0.0 - 0.4)).abs() < 1e-6);
+        gae(
+            &r,
+            &v,
+            &[false, true, false],
+            &[false, true, false],
+            &[1.0],
+            0.9,
+            0.5,
+            &mut a,
+            &mut ret,
+        );
+        assert!((a[1] - (0.0 + 0.9 * 0.4 - 0.4)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_surrogate_clips_in_the_direction_of_the_advantage() {
+        let mut g = [0.0; 4];
+        // ratios e^0.5 = 1.65 (above 1.2) and e^-0.5 = 0.61 (below 0.8).
+        let logp = [0.5, 0.5, -0.5, -0.5];
+        let old = [0.0; 4];
+        let adv = [1.0, -1.0, 1.0, -1.0];
+        let loss = surrogate_loss(&logp, &old, &adv, 0.2, &mut g);
+        let r_hi = 0.5f32.exp();
+        let r_lo = (-0.5f32).exp();
+        // A > 0, r high: clipped (-1.2), no gradient. A < 0, r high: unclipped (+r), gradient.
+        // A > 0, r low: unclipped (-r), gradient. A < 0, r low: clipped (+0.8), no gradient.
+        let expected = (-1.2 + r_hi - r_lo + 0.8) / 4.0;
+        assert!((loss - expected).abs() < 1e-6);
+        assert_eq!(g[0], 0.0);
+        assert!((g[1] - r_hi / 4.0).abs() < 1e-6);
+        assert!((g[2] + r_lo / 4.0).abs() < 1e-6);
+        assert_eq!(g[3], 0.0);
+    }
+
+    #[test]
+    fn the_value_loss_clips_around_the_old_value() {
+        let mut g = [0.0; 2];
+        // v moved from 0 to 1 towards R = 2: clipped v = 0.2 -> (0.2-2)^2 = 3.24 > (1-2)^2 = 1.
+        let l = value_loss(&[1.0, 0.1], &[0.0, 0.0], &[2.0, 0.0], 0.2, true, &mut g);
+        assert!((l - (3.24 + 0.01) / 2.0).abs() < 1e-6);
+        assert_eq!(g[0], 0.0);
+        assert!((g[1] - 2.0 * 0.1 / 2.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_kl_rule_moves_the_learning_rate() {
+        assert!((adapt_learning_rate(1e-3, 0.05, 0.01) - 1e-3 / 1.5).abs() < 1e-9);
+        assert!((adapt_learning_rate(1e-3, 0.001, 0.01) - 1.5e-3).abs() < 1e-9);
+        assert_eq!(adapt_learning_rate(1e-3, 0.01, 0.01), 1e-3);
+        assert_eq!(adapt_learning_rate(1e-5, 1.0, 0.01), 1e-5);
+        assert_eq!(adapt_learning_rate(1e-2, 0.0001, 0.01), 1e-2);
+    }
+}

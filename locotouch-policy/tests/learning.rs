@@ -1,0 +1,344 @@
+//! The algorithms learn, checkpoints hold, and bad checkpoints are refused.
+
+#![allow(clippy::unwrap_used)]
+
+use std::collections::BTreeMap;
+
+use locotouch_policy::checkpoint;
+use locotouch_policy::{
+    Activation, ActorCritic, ActorCriticConfig, CueMemoryTask, CueOracle, Dagger, DaggerConfig,
+    LrSchedule, Memory, Module, Par, Pendulum, PolicyError, PpoConfig, PpoRunner, RunnerConfig,
+    StepBuffers, Student, StudentConfig, StudentRuntime, Threads, VecEnv,
+};
+
+fn cue_student(memory: Memory) -> StudentConfig {
+    StudentConfig {
+        proprio_dim: 1,
+        tactile_channels: 2,
+        tactile_rows: 17,
+        tactile_cols: 13,
+        conv_channels: 4,
+        tactile_embedding: 16,
+        memory,
+        memory_hidden: 32,
+        encoder_hidden: vec![32],
+        encoder_out: 16,
+        backbone_hidden: vec![32],
+        actions: 1,
+        seed: 3,
+    }
+}
+
+fn distil(memory: Memory) -> (f32, f32) {
+    let cfg = DaggerConfig {
+        bc_steps: 2000,
+        dagger_iterations: 2,
+        steps_per_iteration: 1000,
+        epochs_base: 40,
+        epochs_per_iteration: 10,
+        batch_steps: 400,
+        max_episode_steps: 500,
+        learning_rate: 3e-3,
+        weight_decay: 0.0,
+        seed: 1,
+    };
+    let mut dagger =
+        Dagger::new(cfg, Student::new(cue_student(memory)).unwrap(), Par::Seq).unwrap();
+    let mut env = CueMemoryTask::new(20, 10, 17, 13, 7);
+    let stats = dagger.run(&mut env, &mut CueOracle, |_| {}).unwrap();
+    assert_eq!(stats.len(), 3);
+    assert_eq!(stats[0].buffer_steps, 2000);
+    assert_eq!(stats[2].buffer_steps, 4000);
+    // Fresh evaluation with the student acting from a reset memory.
+    let mut eval = CueMemoryTask::new(50, 10, 17, 13, 99);
+    let mse = dagger
+        .collect(&mut eval, &mut CueOracle, 1000, true)
+        .unwrap();
+    (stats.last().unwrap().train_loss, mse)
+}
+
+#[test]
+fn dagger_trains_a_gru_student_on_a_task_that_needs_memory() {
+    let (loss, mse) = distil(Memory::Gru);
+    assert!(loss < 0.05, "GRU student training loss {loss}");
+    assert!(mse < 0.1, "GRU student acting MSE {mse}");
+}
+
+#[test]
+fn a_memoryless_student_provably_fails_the_memory_task() {
+    // After the first step the observation is the same for both cues, so no memoryless
+    // policy beats predicting 0 there: MSE >= (len - 1) / len = 0.9.
+    let (loss, mse) = distil(Memory::None);
+    assert!(loss > 0.8, "memoryless training loss {loss}");
+    assert!(mse > 0.8, "memoryless acting MSE {mse}");
+}
+
+fn pendulum_setup(seed: u64) -> (ActorCriticConfig, PpoConfig) {
+    let policy = ActorCriticConfig {
+        obs_dim: 3,
+        critic_obs_dim: 3,
+        actions: 1,
+        actor_hidden: vec![64, 64],
+        critic_hidden: vec![64, 64],
+        activation: Activation::Elu,
+        initial_std: 1.0,
+        seed,
+    };
+    let ppo = PpoConfig {
+        steps_per_env: 64,
+        epochs: 10,
+        minibatches: 8,
+        gamma: 0.95,
+        entropy_coef: 0.0,
+        value_coef: 0.5,
+        clipped_value_loss: false,
+        schedule: LrSchedule::Adaptive { kl_target: 0.01 },
+        ..PpoConfig::default()
+    };
+    (policy, ppo)
+}
+
+fn evaluate(policy: &mut ActorCritic) -> f64 {
+    let mut env = Pendulum::new(50, 4242);
+    let mut b = StepBuffers::for_env(&env);
+    env.reset(&mut b).unwrap();
+    let mut a = vec![0.0f32; 50];
+    let mut total = 0.0;
+    for _ in 0..Pendulum::MAX_STEPS {
+        let obs = b.obs.clone();
+        policy.act_inference(&obs, 50, &mut a, Par::Seq).unwrap();
+        env.step(&a, &mut b).unwrap();
+        total += b.rewards.iter().map(|&r| f64::from(r)).sum::<f64>();
+    }
+    total / 50.0
+}
+
+#[test]
+fn ppo_improves_the_pendulum_policy() {
+    let (policy, ppo) = pendulum_setup(2);
+    let env = Pendulum::new(16, 2).with_reward_scale(0.1);
+    let cfg = RunnerConfig {
+        progress: false,
+        ..RunnerConfig::default()
+    };
+    let mut runner = PpoRunner::new(env, policy, ppo, cfg).unwrap();
+    let before = evaluate(&mut runner.ppo.policy);
+    runner.learn(60).unwrap();
+    let after = evaluate(&mut runner.ppo.policy);
+    assert!(
+        before < -900.0,
+        "an untrained policy should not hold the pendulum up ({before})"
+    );
+    assert!(
+        after > before + 300.0,
+        "PPO did not learn: {before} -> {after}"
+    );
+}
+
+#[test]
+fn training_is_deterministic_and_resumes_without_losing_progress() {
+    let dir = std::env::temp_dir().join(format!("locotouch-resume-{}", std::process::id()));
+    let make = || {
+        let (policy, ppo) = pendulum_setup(5);
+        let cfg = RunnerConfig {
+            progress: false,
+            seed: 5,
+            ..RunnerConfig::default()
+        };
+        PpoRunner::new(Pendulum::new(4, 5).with_reward_scale(0.1), policy, ppo, cfg).unwrap()
+    };
+    let mut a = make();
+    a.learn(3).unwrap();
+    let mut b = make();
+    b.learn(3).unwrap();
+    let (mut pa, mut pb) = (Vec::new(), Vec::new());
+    a.ppo.policy.visit(&mut |p| pa.extend_from_slice(&p.value));
+    b.ppo.policy.visit(&mut |p| pb.extend_from_slice(&p.value));
+    assert_eq!(pa, pb, "same seed, same result");
+    let path = dir.join("ck.safetensors");
+    a.save(&path).unwrap();
+    let mut c = make();
+    c.resume(&path).unwrap();
+    assert_eq!(c.iteration, 3);
+    assert_eq!(c.total_steps, a.total_steps);
+    assert_eq!(c.ppo.optimizer.step, a.ppo.optimizer.step);
+    assert_eq!(
+        c.ppo.optimizer.config.learning_rate,
+        a.ppo.optimizer.config.learning_rate
+    );
+    assert_eq!(c.ppo.optimizer.m, a.ppo.optimizer.m);
+    let mut pc = Vec::new();
+    c.ppo.policy.visit(&mut |p| pc.extend_from_slice(&p.value));
+    assert_eq!(pa, pc);
+    assert!(
+        checkpoint::config_path(&path).is_file(),
+        "the config is saved beside the checkpoint"
+    );
+    c.learn(1).unwrap();
+    assert_eq!(c.iteration, 4);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_checkpoints_get_clear_errors_and_change_nothing() {
+    let dir = std::env::temp_dir().join(format!("locotouch-ck-{}", std::process::id()));
+    let small = ActorCriticConfig {
+        obs_dim: 4,
+        critic_obs_dim: 4,
+        actions: 2,
+        actor_hidden: vec![8],
+        critic_hidden: vec![8],
+        ..ActorCriticConfig::default()
+    };
+    let net = ActorCritic::new(small.clone()).unwrap();
+    let path = dir.join("net.safetensors");
+    let mut meta = BTreeMap::new();
+    meta.insert("config".to_string(), serde_json::to_string(&small).unwrap());
+    checkpoint::save(&path, &net, &[], &meta).unwrap();
+    // Round trip.
+    let mut other = ActorCritic::new(ActorCriticConfig {
+        seed: 9,
+        ..small.clone()
+    })
+    .unwrap();
+    checkpoint::read(&path)
+        .unwrap()
+        .load_into(&mut other)
+        .unwrap();
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    net.visit(&mut |p| a.extend_from_slice(&p.value));
+    other.visit(&mut |p| b.extend_from_slice(&p.value));
+    assert_eq!(a, b);
+    // Wrong shape: a wider network refuses the file and keeps its weights.
+    let mut wide = ActorCritic::new(ActorCriticConfig {
+        actor_hidden: vec![16],
+        ..small.clone()
+    })
+    .unwrap();
+    let mut before = Vec::new();
+    wide.visit(&mut |p| before.extend_from_slice(&p.value));
+    let e = checkpoint::read(&path)
+        .unwrap()
+        .load_into(&mut wide)
+        .unwrap_err();
+    assert!(
+        matches!(e, PolicyError::Checkpoint { .. }) && e.to_string().contains("shape"),
+        "{e}"
+    );
+    let mut after = Vec::new();
+    wide.visit(&mut |p| after.extend_from_slice(&p.value));
+    assert_eq!(before, after);
+    // Another kind of network.
+    let student = Student::new(StudentConfig {
+        proprio_dim: 1,
+        conv_channels: 2,
+        tactile_embedding: 4,
+        memory_hidden: 4,
+        encoder_hidden: vec![],
+        encoder_out: 2,
+        backbone_hidden: vec![],
+        actions: 1,
+        ..StudentConfig::default()
+    })
+    .unwrap();
+    let mut student2 = student.clone();
+    assert!(
+        checkpoint::read(&path)
+            .unwrap()
+            .load_into(&mut student2)
+            .is_err()
+    );
+    // Truncated and corrupt files.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.join("cut.safetensors");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(matches!(
+        checkpoint::read(&cut),
+        Err(PolicyError::Checkpoint { .. })
+    ));
+    let garbage = dir.join("garbage.safetensors");
+    std::fs::write(&garbage, b"\xff\xff\xff\xff\xff\xff\xff\x7fnot a header").unwrap();
+    assert!(matches!(
+        checkpoint::read(&garbage),
+        Err(PolicyError::Checkpoint { .. })
+    ));
+    let mut flipped = bytes.clone();
+    let n = flipped.len();
+    // Make the last float a NaN.
+    flipped[n - 4..].copy_from_slice(&f32::NAN.to_le_bytes());
+    let nan = dir.join("nan.safetensors");
+    std::fs::write(&nan, &flipped).unwrap();
+    let e = checkpoint::read(&nan).unwrap_err();
+    assert!(e.to_string().contains("non-finite"), "{e}");
+    assert!(matches!(
+        checkpoint::read(&dir.join("missing.safetensors")),
+        Err(PolicyError::Io { .. })
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_single_sample_student_carries_its_memory_and_resets() {
+    let cfg = cue_student(Memory::Gru);
+    let student = Student::new(cfg.clone()).unwrap();
+    let mut rt = StudentRuntime::new(student.clone(), 1, Threads::Single.par()).unwrap();
+    let p = vec![0.5f32];
+    let mut cue = vec![0.0f32; cfg.tactile_dim()];
+    cue[..10].fill(1.0);
+    let blank = vec![0.0f32; cfg.tactile_dim()];
+    let mut a1 = [0.0f32];
+    let mut a2 = [0.0f32];
+    rt.step(&p, &cue, &mut a1).unwrap();
+    rt.step(&p, &blank, &mut a2).unwrap();
+    // The same blank input right after a reset gives another action: the memory mattered.
+    rt.reset();
+    let mut a3 = [0.0f32];
+    rt.step(&p, &blank, &mut a3).unwrap();
+    assert_ne!(a2, a3);
+    // The runtime agrees with the sequence forward pass.
+    let mut cache = locotouch_policy::StudentCache::default();
+    let mut tact = cue.clone();
+    tact.extend_from_slice(&blank);
+    student
+        .forward(&[0.5, 0.5], &tact, 2, 1, None, &mut cache, Par::Seq)
+        .unwrap();
+    assert!((cache.actions()[1] - a2[0]).abs() < 1e-6);
+    assert!(rt.step(&p, &blank[..5], &mut a1).is_err());
+}
+
+#[test]
+fn results_are_bit_identical_whatever_the_thread_count() {
+    let mut net = ActorCritic::new(ActorCriticConfig::default()).unwrap();
+    let obs: Vec<f32> = (0..512 * 348)
+        .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
+        .collect();
+    let mut one = vec![0.0f32; 512 * 12];
+    let mut two = vec![0.0f32; 512 * 12];
+    net.act_inference(&obs, 512, &mut one, Threads::Single.par())
+        .unwrap();
+    net.act_inference(&obs, 512, &mut two, Threads::Count(2).par())
+        .unwrap();
+    assert_eq!(one, two);
+    // A training run: same seed, one or two threads, same weights.
+    let run = |threads| {
+        let (policy, ppo) = pendulum_setup(11);
+        let cfg = RunnerConfig {
+            progress: false,
+            seed: 11,
+            threads,
+            ..RunnerConfig::default()
+        };
+        let mut r = PpoRunner::new(
+            Pendulum::new(8, 11).with_reward_scale(0.1),
+            policy,
+            ppo,
+            cfg,
+        )
+        .unwrap();
+        r.learn(2).unwrap();
+        let mut p = Vec::new();
+        r.ppo.policy.visit(&mut |x| p.extend_from_slice(&x.value));
+        p
+    };
+    assert_eq!(run(Threads::Single), run(Threads::Count(2)));
+}
