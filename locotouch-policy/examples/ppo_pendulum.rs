@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use clap::Parser;
 use locotouch_policy::{
-    Activation, ActorCritic, ActorCriticConfig, LrSchedule, Pendulum, PpoConfig, PpoRunner,
+    Activation, ActorCritic, ActorCriticConfig, LrSchedule, Pendulum, PpoConfig, Runner,
     RunnerConfig, StepBuffers, Threads, VecEnv,
 };
 
@@ -128,18 +128,26 @@ fn main() -> Result<(), Box<dyn Error>> {
         save_every: 0,
         ..RunnerConfig::default()
     };
-    let mut runner = PpoRunner::new(env, policy, ppo, config)?;
+    let mut runner = Runner::ppo(env, policy, ppo, config)?;
     let t0 = std::time::Instant::now();
     runner.learn(args.iterations)?;
     let train_s = t0.elapsed().as_secs_f64();
-    let last = runner.history.last().map_or(f64::NAN, |l| l.mean_return);
+    let last = runner
+        .history
+        .last()
+        .and_then(|l| l.get("mean_return"))
+        .unwrap_or(f64::NAN);
     eprintln!(
         "trained {} steps in {train_s:.1} s; training return (last 100 episodes, unscaled) {:.1}",
         runner.total_steps,
         last / f64::from(args.reward_scale)
     );
     eprintln!("wrote {}", args.out_dir.display());
-    let final_return = evaluate(&mut runner.ppo.policy, 100, args.seed.wrapping_add(12345))?;
+    let final_return = evaluate(
+        &mut runner.algorithm.ppo.policy,
+        100,
+        args.seed.wrapping_add(12345),
+    )?;
     println!("final_mean_return {final_return:.2}");
     Ok(())
 }

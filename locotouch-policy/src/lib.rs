@@ -51,6 +51,9 @@ pub use mlp::{Mlp, MlpCache};
 pub use optim::{Adam, AdamConfig};
 pub use param::{Module, Param};
 pub use ppo::{LrSchedule, Ppo, PpoConfig, Rollout, UpdateStats};
-pub use runner::{IterationLog, PpoRunner, RunnerConfig, write_csv};
+pub use runner::{
+    Algorithm, DaggerTrainer, Iteration, IterationLog, PpoRunner, PpoTrainer, Runner, RunnerConfig,
+    write_csv,
+};
 pub use student::{Memory, Student, StudentCache, StudentConfig, StudentRuntime};
 pub use tensor::{Par, Threads, gemm};

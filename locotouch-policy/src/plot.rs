@@ -27,18 +27,27 @@ pub(crate) fn ensure_font() {
     });
 }
 
-/// Mean return, value loss and learning rate against environment steps, as a PNG.
+/// Two panels against environment steps: the mean return (PPO) or the training loss (DAgger),
+/// and the value loss (PPO) or the collection MSE (DAgger), as a PNG.
 pub fn training_curve(path: &Path, logs: &[IterationLog]) -> Result<()> {
     ensure_font();
-    let pts: Vec<(f64, f64)> = logs
-        .iter()
-        .filter(|l| l.mean_return.is_finite())
-        .map(|l| (l.total_steps as f64, l.mean_return))
-        .collect();
-    let vloss: Vec<(f64, f64)> = logs
-        .iter()
-        .map(|l| (l.total_steps as f64, f64::from(l.update.value_loss)))
-        .collect();
+    let has = |name: &str| logs.iter().any(|l| l.get(name).is_some());
+    let (left_name, right_name) = if has("mean_return") {
+        ("mean_return", "value_loss")
+    } else {
+        ("train_loss", "collection_mse")
+    };
+    let series = |name: &str| -> Vec<(f64, f64)> {
+        logs.iter()
+            .filter_map(|l| {
+                l.get(name)
+                    .filter(|v| v.is_finite())
+                    .map(|v| (l.total_steps as f64, v))
+            })
+            .collect()
+    };
+    let pts = series(left_name);
+    let vloss = series(right_name);
     let x_max = logs.last().map_or(1.0, |l| l.total_steps as f64).max(1.0);
     let (lo, hi) = pts
         .iter()
@@ -58,7 +67,7 @@ pub fn training_curve(path: &Path, logs: &[IterationLog]) -> Result<()> {
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let (left, right) = root.split_horizontally(600);
     let mut c = ChartBuilder::on(&left)
-        .caption("mean episode return", ("sans-serif", 20))
+        .caption(left_name, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -72,7 +81,7 @@ pub fn training_curve(path: &Path, logs: &[IterationLog]) -> Result<()> {
     c.draw_series(LineSeries::new(pts, BLUE.stroke_width(2)))
         .map_err(|e| plot_err(path, e))?;
     let mut c = ChartBuilder::on(&right)
-        .caption("value loss", ("sans-serif", 20))
+        .caption(right_name, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)

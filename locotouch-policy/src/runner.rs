@@ -1,4 +1,5 @@
-//! The on-policy runner: collect, update, log, checkpoint, resume.
+//! One runner for every training algorithm: iterate, log each iteration to CSV and a PNG
+//! curve, show progress, checkpoint, resume.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::Write;
@@ -9,13 +10,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::actor_critic::ActorCriticConfig;
+use crate::actor_critic::{ActorCritic, ActorCriticConfig};
 use crate::checkpoint;
+use crate::dagger::{Dagger, DistillEnv, Teacher};
 use crate::env::{StepBuffers, VecEnv};
 use crate::error::{PolicyError, Result};
+use crate::optim::Adam;
 use crate::param::Module;
-use crate::ppo::{Ppo, PpoConfig, Rollout, UpdateStats};
-use crate::tensor::Threads;
+use crate::ppo::{Ppo, PpoConfig, Rollout};
+use crate::tensor::{Par, Threads};
 
 /// Runner settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,7 +34,8 @@ pub struct RunnerConfig {
     pub save_every: usize,
     /// Completed episodes averaged for the reported return and length. Default 100.
     pub episode_window: usize,
-    /// Print one line per iteration to standard error. Default true.
+    /// Show progress on standard error (a bar on a terminal, one line per iteration
+    /// otherwise). Default true.
     pub progress: bool,
 }
 
@@ -48,31 +52,51 @@ impl Default for RunnerConfig {
     }
 }
 
-/// Figures of one iteration, one CSV row.
+/// Figures of one iteration: one CSV row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IterationLog {
     /// Iteration index, from 0.
     pub iteration: usize,
-    /// Environment steps so far (all environments).
+    /// Environment steps so far.
     pub total_steps: u64,
-    /// Mean return over the last completed episodes (NaN before the first).
-    pub mean_return: f64,
-    /// Mean length of the last completed episodes, steps.
-    pub mean_episode_length: f64,
-    /// The update's losses, KL, learning rate.
-    pub update: UpdateStats,
-    /// Collection and update throughput, environment steps per second.
+    /// Environment steps per second of this iteration (collection and update).
     pub steps_per_s: f64,
-    /// The environment's reward terms, averaged over the iteration.
-    pub reward_terms: Vec<(String, f64)>,
+    /// Named figures (losses, returns, learning rate, reward terms as `reward/<name>`).
+    pub figures: Vec<(String, f64)>,
 }
 
-/// Drives PPO on a [`VecEnv`].
-pub struct PpoRunner<E: VecEnv> {
-    /// The environments.
-    pub env: E,
-    /// The algorithm and networks.
-    pub ppo: Ppo,
+impl IterationLog {
+    /// The figure `name`, if logged.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.figures.iter().find(|f| f.0 == name).map(|f| f.1)
+    }
+}
+
+/// What one iteration of an algorithm returns to the runner.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Iteration {
+    /// Environment steps taken in the iteration.
+    pub steps: u64,
+    /// Named figures.
+    pub figures: Vec<(String, f64)>,
+}
+
+/// A training algorithm as the [`Runner`] drives it.
+pub trait Algorithm {
+    /// A short name for logs and checkpoints (`ppo`, `dagger`).
+    fn name(&self) -> &'static str;
+    /// Runs iteration `iteration` (collection and update) with randomness from `seed`.
+    fn iterate(&mut self, iteration: usize, seed: u64, par: Par) -> Result<Iteration>;
+    /// Writes everything needed to continue to `path`, with the runner's `metadata`.
+    fn save(&self, path: &Path, metadata: BTreeMap<String, String>) -> Result<()>;
+    /// Restores a [`Algorithm::save`]d state; returns the checkpoint's metadata.
+    fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>>;
+}
+
+/// Drives an [`Algorithm`].
+pub struct Runner<A: Algorithm> {
+    /// The algorithm, its networks and environments.
+    pub algorithm: A,
     /// Settings.
     pub config: RunnerConfig,
     /// Iterations completed (continues after a resume).
@@ -81,122 +105,312 @@ pub struct PpoRunner<E: VecEnv> {
     pub total_steps: u64,
     /// Every iteration's figures.
     pub history: Vec<IterationLog>,
-    rollout: Rollout,
-    buffers: StepBuffers,
-    running_return: Vec<f64>,
-    running_length: Vec<usize>,
-    completed: VecDeque<(f64, usize)>,
-    started: bool,
 }
 
-impl<E: VecEnv> PpoRunner<E> {
-    /// A runner for `env` with a fresh actor-critic of `policy` shape.
-    pub fn new(
-        env: E,
-        policy: ActorCriticConfig,
-        ppo: PpoConfig,
-        config: RunnerConfig,
-    ) -> Result<Self> {
-        if policy.obs_dim != env.obs_dim()
-            || policy.critic_obs_dim != env.critic_obs_dim()
-            || policy.actions != env.action_dim()
-        {
-            return Err(PolicyError::Shape {
-                what: "policy widths (obs, critic obs, actions) against the environment".into(),
-                expected: env.obs_dim() * 1_000_000
-                    + env.critic_obs_dim() * 1000
-                    + env.action_dim(),
-                got: policy.obs_dim * 1_000_000 + policy.critic_obs_dim * 1000 + policy.actions,
-            });
-        }
-        let ppo = Ppo::new(ppo, crate::actor_critic::ActorCritic::new(policy)?)?;
-        let buffers = StepBuffers::for_env(&env);
-        let n = env.num_envs();
-        Ok(Self {
-            env,
-            ppo,
+impl<A: Algorithm> Runner<A> {
+    /// A runner around `algorithm`.
+    pub fn new(algorithm: A, config: RunnerConfig) -> Self {
+        Self {
+            algorithm,
             config,
             iteration: 0,
             total_steps: 0,
             history: Vec::new(),
-            rollout: Rollout::default(),
-            buffers,
-            running_return: vec![0.0; n],
-            running_length: vec![0; n],
-            completed: VecDeque::new(),
-            started: false,
-        })
+        }
     }
 
-    /// Runs `iterations` more iterations, logging each.
+    /// Runs `iterations` more iterations, logging and checkpointing as configured.
     pub fn learn(&mut self, iterations: usize) -> Result<&[IterationLog]> {
         let par = self.config.threads.par();
-        if !self.started {
-            self.env.reset(&mut self.buffers)?;
-            self.started = true;
-        }
         let start_len = self.history.len();
+        let bar = self.progress_bar(iterations);
         for _ in 0..iterations {
             // Streams derived from (seed, iteration): a resumed run draws what the original would have.
-            let mut rng = ChaCha8Rng::seed_from_u64(
-                self.config.seed ^ (self.iteration as u64).wrapping_mul(0x2545_F491_4F6C_DD1D),
-            );
+            let seed =
+                self.config.seed ^ (self.iteration as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
             let t0 = Instant::now();
-            self.collect(&mut rng, par)?;
-            let stats = self.ppo.update(&self.rollout, &mut rng, par)?;
+            let it = self.algorithm.iterate(self.iteration, seed, par)?;
             let dt = t0.elapsed().as_secs_f64();
-            let steps = (self.rollout.steps * self.rollout.envs) as u64;
-            self.total_steps += steps;
-            let mut reward_terms = Vec::new();
-            self.env.drain_reward_terms(&mut reward_terms);
-            let (mean_return, mean_episode_length) = if self.completed.is_empty() {
-                (f64::NAN, f64::NAN)
-            } else {
-                let k = self.completed.len() as f64;
-                (
-                    self.completed.iter().map(|c| c.0).sum::<f64>() / k,
-                    self.completed.iter().map(|c| c.1 as f64).sum::<f64>() / k,
-                )
-            };
+            self.total_steps += it.steps;
             let log = IterationLog {
                 iteration: self.iteration,
                 total_steps: self.total_steps,
-                mean_return,
-                mean_episode_length,
-                update: stats,
-                steps_per_s: steps as f64 / dt.max(1e-9),
-                reward_terms,
+                steps_per_s: it.steps as f64 / dt.max(1e-9),
+                figures: it.figures,
             };
-            if self.config.progress {
-                eprintln!(
-                    "iter {:>5}  steps {:>9}  return {:>9.2}  len {:>6.1}  vloss {:>8.4}  kl {:>7.4}  lr {:.2e}  {:>8.0} steps/s",
-                    log.iteration,
-                    log.total_steps,
-                    log.mean_return,
-                    log.mean_episode_length,
-                    stats.value_loss,
-                    stats.kl,
-                    stats.learning_rate,
-                    log.steps_per_s
-                );
-            }
+            self.report(&log, bar.as_ref());
             self.history.push(log);
             self.iteration += 1;
             if let Some(dir) = self.config.log_dir.clone()
                 && self.config.save_every > 0
                 && self.iteration.is_multiple_of(self.config.save_every)
             {
-                self.save(&dir.join(format!("model_{}.safetensors", self.iteration)))?;
+                self.save(&dir.join(format!(
+                    "{}_{}.safetensors",
+                    self.algorithm.name(),
+                    self.iteration
+                )))?;
+                self.write_logs(&dir)?;
             }
         }
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
         if let Some(dir) = self.config.log_dir.clone() {
-            self.save(&dir.join("model_last.safetensors"))?;
+            self.save(&dir.join(format!("{}_last.safetensors", self.algorithm.name())))?;
             self.write_logs(&dir)?;
         }
         Ok(&self.history[start_len..])
     }
 
-    fn collect(&mut self, rng: &mut ChaCha8Rng, par: crate::tensor::Par) -> Result<()> {
+    fn progress_bar(&self, iterations: usize) -> Option<indicatif::ProgressBar> {
+        use std::io::IsTerminal;
+        (self.config.progress && std::io::stderr().is_terminal()).then(|| {
+            let bar = indicatif::ProgressBar::new(iterations as u64);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} iterations  {msg}  [{elapsed} < {eta}]",
+            ) {
+                bar.set_style(style);
+            }
+            bar
+        })
+    }
+
+    fn report(&self, log: &IterationLog, bar: Option<&indicatif::ProgressBar>) {
+        if !self.config.progress {
+            return;
+        }
+        let mut line = format!(
+            "iter {:>5}  steps {:>9}  {:>8.0} steps/s",
+            log.iteration, log.total_steps, log.steps_per_s
+        );
+        for (name, v) in log
+            .figures
+            .iter()
+            .filter(|f| !f.0.starts_with("reward/"))
+            .take(6)
+        {
+            line.push_str(&format!("  {name} {v:.4}"));
+        }
+        match bar {
+            Some(b) => {
+                b.set_message(line);
+                b.inc(1);
+            }
+            None => eprintln!("{line}"),
+        }
+    }
+
+    /// Saves the algorithm's state with the runner's iteration and step count.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let mut meta = BTreeMap::new();
+        meta.insert("algorithm".into(), self.algorithm.name().to_string());
+        meta.insert("iteration".into(), self.iteration.to_string());
+        meta.insert("total_steps".into(), self.total_steps.to_string());
+        self.algorithm.save(path, meta)
+    }
+
+    /// Restores a [`Runner::save`]d state and continues counting from it.
+    pub fn resume(&mut self, path: &Path) -> Result<()> {
+        let meta = self.algorithm.resume(path)?;
+        let bad = |reason: String| PolicyError::Checkpoint {
+            path: path.display().to_string(),
+            reason,
+        };
+        if meta.get("algorithm").map(String::as_str) != Some(self.algorithm.name()) {
+            return Err(bad(format!("not a {} checkpoint", self.algorithm.name())));
+        }
+        let get = |k: &str| {
+            meta.get(k)
+                .ok_or_else(|| bad(format!("metadata `{k}` missing")))
+        };
+        self.iteration = get("iteration")?
+            .parse()
+            .map_err(|e| bad(format!("iteration: {e}")))?;
+        self.total_steps = get("total_steps")?
+            .parse()
+            .map_err(|e| bad(format!("total_steps: {e}")))?;
+        Ok(())
+    }
+
+    /// Writes `training.csv` (and `training.png` with the `plot` feature) into `dir`.
+    pub fn write_logs(&self, dir: &Path) -> Result<()> {
+        write_csv(&dir.join("training.csv"), &self.history)?;
+        #[cfg(feature = "plot")]
+        crate::plot::training_curve(&dir.join("training.png"), &self.history)?;
+        Ok(())
+    }
+}
+
+/// Writes iteration logs as CSV: iteration, total steps, steps/s, then one column per figure
+/// (the columns of the first row; a figure missing from a row is written as NaN).
+pub fn write_csv(path: &Path, logs: &[IterationLog]) -> Result<()> {
+    let io = |source| PolicyError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| PolicyError::Io {
+            path: dir.display().to_string(),
+            source,
+        })?;
+    }
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
+    let names: Vec<String> = logs
+        .first()
+        .map(|l| l.figures.iter().map(|t| t.0.clone()).collect())
+        .unwrap_or_default();
+    write!(f, "iteration,total_steps,steps_per_s").map_err(io)?;
+    for n in &names {
+        write!(f, ",{n}").map_err(io)?;
+    }
+    writeln!(f).map_err(io)?;
+    for l in logs {
+        write!(f, "{},{},{}", l.iteration, l.total_steps, l.steps_per_s).map_err(io)?;
+        for n in &names {
+            write!(f, ",{}", l.get(n).unwrap_or(f64::NAN)).map_err(io)?;
+        }
+        writeln!(f).map_err(io)?;
+    }
+    f.flush().map_err(io)
+}
+
+fn to_json<T: Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+}
+
+/// Optimiser moments as extra checkpoint tensors `optimizer.m.<param>` / `optimizer.v.<param>`.
+fn optimizer_tensors(module: &impl Module, opt: &Adam) -> Vec<(String, Vec<usize>, Vec<f32>)> {
+    let mut extra = Vec::new();
+    let mut k = 0;
+    module.visit(&mut |p| {
+        extra.push((
+            format!("optimizer.m.{}", p.name),
+            p.shape.clone(),
+            opt.m[k].clone(),
+        ));
+        extra.push((
+            format!("optimizer.v.{}", p.name),
+            p.shape.clone(),
+            opt.v[k].clone(),
+        ));
+        k += 1;
+    });
+    extra
+}
+
+/// Restores weights and Adam state of `module` from `path`; checks the metadata `kind`.
+fn restore(
+    path: &Path,
+    kind: &str,
+    module: &mut impl Module,
+    opt: &mut Adam,
+) -> Result<BTreeMap<String, String>> {
+    let ck = checkpoint::read(path)?;
+    let bad = |reason: String| PolicyError::Checkpoint {
+        path: path.display().to_string(),
+        reason,
+    };
+    if ck.metadata.get("kind").map(String::as_str) != Some(kind) {
+        return Err(bad(format!("not a {kind} checkpoint")));
+    }
+    let adam_step: u64 = ck
+        .metadata
+        .get("adam_step")
+        .ok_or_else(|| bad("metadata `adam_step` missing".into()))?
+        .parse()
+        .map_err(|e| bad(format!("adam_step: {e}")))?;
+    let lr: f32 = ck
+        .metadata
+        .get("learning_rate")
+        .ok_or_else(|| bad("metadata `learning_rate` missing".into()))?
+        .parse()
+        .map_err(|e| bad(format!("learning_rate: {e}")))?;
+    let (mut m, mut v, mut missing) = (Vec::new(), Vec::new(), None);
+    module.visit(&mut |p| match (
+        ck.tensor(&format!("optimizer.m.{}", p.name)),
+        ck.tensor(&format!("optimizer.v.{}", p.name)),
+    ) {
+        (Some(a), Some(b)) if a.len() == p.len() && b.len() == p.len() => {
+            m.push(a.to_vec());
+            v.push(b.to_vec());
+        }
+        _ => missing = Some(p.name.clone()),
+    });
+    if let Some(name) = missing {
+        return Err(bad(format!(
+            "optimizer state for {name} missing or of the wrong size"
+        )));
+    }
+    ck.load_into(module)?;
+    opt.m = m;
+    opt.v = v;
+    opt.step = adam_step;
+    opt.config.learning_rate = lr;
+    Ok(ck.metadata)
+}
+
+/// PPO on a [`VecEnv`], as an [`Algorithm`].
+pub struct PpoTrainer<E: VecEnv> {
+    /// The environments.
+    pub env: E,
+    /// The algorithm and its networks.
+    pub ppo: Ppo,
+    rollout: Rollout,
+    buffers: StepBuffers,
+    running_return: Vec<f64>,
+    running_length: Vec<usize>,
+    completed: VecDeque<(f64, usize)>,
+    window: usize,
+    started: bool,
+}
+
+/// The runner for PPO.
+pub type PpoRunner<E> = Runner<PpoTrainer<E>>;
+
+impl<E: VecEnv> Runner<PpoTrainer<E>> {
+    /// A PPO runner for `env` with a fresh actor-critic of `policy` shape.
+    pub fn ppo(
+        env: E,
+        policy: ActorCriticConfig,
+        ppo: PpoConfig,
+        config: RunnerConfig,
+    ) -> Result<Self> {
+        let trainer = PpoTrainer::new(env, policy, ppo, config.episode_window)?;
+        Ok(Runner::new(trainer, config))
+    }
+}
+
+impl<E: VecEnv> PpoTrainer<E> {
+    /// PPO for `env` with a fresh actor-critic; returns averaged over the last `window` episodes.
+    pub fn new(env: E, policy: ActorCriticConfig, ppo: PpoConfig, window: usize) -> Result<Self> {
+        if policy.obs_dim != env.obs_dim()
+            || policy.critic_obs_dim != env.critic_obs_dim()
+            || policy.actions != env.action_dim()
+        {
+            return Err(PolicyError::InvalidConfig {
+                name: "policy widths (obs, critic obs, actions)",
+                value: policy.obs_dim as f64,
+                reason: "must match the environment's obs_dim, critic_obs_dim and action_dim",
+            });
+        }
+        let ppo = Ppo::new(ppo, ActorCritic::new(policy)?)?;
+        let buffers = StepBuffers::for_env(&env);
+        let n = env.num_envs();
+        Ok(Self {
+            env,
+            ppo,
+            rollout: Rollout::default(),
+            buffers,
+            running_return: vec![0.0; n],
+            running_length: vec![0; n],
+            completed: VecDeque::new(),
+            window: window.max(1),
+            started: false,
+        })
+    }
+
+    fn collect(&mut self, rng: &mut ChaCha8Rng, par: Par) -> Result<()> {
         let (n, od, cd, ad) = (
             self.env.num_envs(),
             self.env.obs_dim(),
@@ -255,7 +469,7 @@ impl<E: VecEnv> PpoRunner<E> {
                 if r.dones[i] {
                     self.completed
                         .push_back((self.running_return[e], self.running_length[e]));
-                    while self.completed.len() > self.config.episode_window.max(1) {
+                    while self.completed.len() > self.window {
                         self.completed.pop_front();
                     }
                     self.running_return[e] = 0.0;
@@ -272,164 +486,139 @@ impl<E: VecEnv> PpoRunner<E> {
         self.rollout = rollout;
         Ok(())
     }
+}
 
-    /// Saves networks, optimiser state, iteration, step count and learning rate.
-    pub fn save(&self, path: &Path) -> Result<()> {
+impl<E: VecEnv> Algorithm for PpoTrainer<E> {
+    fn name(&self) -> &'static str {
+        "ppo"
+    }
+
+    fn iterate(&mut self, _iteration: usize, seed: u64, par: Par) -> Result<Iteration> {
+        if !self.started {
+            self.env.reset(&mut self.buffers)?;
+            self.started = true;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        self.collect(&mut rng, par)?;
+        let u = self.ppo.update(&self.rollout, &mut rng, par)?;
+        let (ret, len) = if self.completed.is_empty() {
+            (f64::NAN, f64::NAN)
+        } else {
+            let k = self.completed.len() as f64;
+            (
+                self.completed.iter().map(|c| c.0).sum::<f64>() / k,
+                self.completed.iter().map(|c| c.1 as f64).sum::<f64>() / k,
+            )
+        };
+        let mut figures = vec![
+            ("mean_return".to_string(), ret),
+            ("mean_episode_length".to_string(), len),
+            ("value_loss".to_string(), f64::from(u.value_loss)),
+            ("surrogate_loss".to_string(), f64::from(u.surrogate_loss)),
+            ("entropy".to_string(), f64::from(u.entropy)),
+            ("kl".to_string(), f64::from(u.kl)),
+            ("learning_rate".to_string(), f64::from(u.learning_rate)),
+            ("grad_norm".to_string(), f64::from(u.grad_norm)),
+        ];
+        let mut terms = Vec::new();
+        self.env.drain_reward_terms(&mut terms);
+        figures.extend(terms.into_iter().map(|(k, v)| (format!("reward/{k}"), v)));
+        Ok(Iteration {
+            steps: (self.rollout.steps * self.rollout.envs) as u64,
+            figures,
+        })
+    }
+
+    fn save(&self, path: &Path, mut meta: BTreeMap<String, String>) -> Result<()> {
         let opt = &self.ppo.optimizer;
-        let mut extra = Vec::new();
-        let mut k = 0;
-        self.ppo.policy.visit(&mut |p| {
-            extra.push((
-                format!("optimizer.m.{}", p.name),
-                p.shape.clone(),
-                opt.m[k].clone(),
-            ));
-            extra.push((
-                format!("optimizer.v.{}", p.name),
-                p.shape.clone(),
-                opt.v[k].clone(),
-            ));
-            k += 1;
-        });
-        let json = |v: &dyn erased::Json| v.to_json();
-        let mut meta = BTreeMap::new();
         meta.insert("kind".into(), "actor_critic".into());
-        meta.insert("config".into(), json(&self.ppo.policy.config));
-        meta.insert("ppo".into(), json(&self.ppo.config));
-        meta.insert("iteration".into(), self.iteration.to_string());
-        meta.insert("total_steps".into(), self.total_steps.to_string());
+        meta.insert("config".into(), to_json(&self.ppo.policy.config));
+        meta.insert("ppo".into(), to_json(&self.ppo.config));
         meta.insert("adam_step".into(), opt.step.to_string());
         meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
-        checkpoint::save(path, &self.ppo.policy, &extra, &meta)
-    }
-
-    /// Restores a [`PpoRunner::save`]d state: networks, optimiser moments, iteration, steps and
-    /// learning rate. The environments start fresh episodes.
-    pub fn resume(&mut self, path: &Path) -> Result<()> {
-        let ck = checkpoint::read(path)?;
-        let bad = |reason: String| PolicyError::Checkpoint {
-            path: path.display().to_string(),
-            reason,
-        };
-        if ck.metadata.get("kind").map(String::as_str) != Some("actor_critic") {
-            return Err(bad("not an actor-critic checkpoint".into()));
-        }
-        let parse = |key: &str| -> Result<String> {
-            ck.metadata
-                .get(key)
-                .cloned()
-                .ok_or_else(|| bad(format!("metadata `{key}` missing")))
-        };
-        let iteration: usize = parse("iteration")?
-            .parse()
-            .map_err(|e| bad(format!("iteration: {e}")))?;
-        let total_steps: u64 = parse("total_steps")?
-            .parse()
-            .map_err(|e| bad(format!("total_steps: {e}")))?;
-        let adam_step: u64 = parse("adam_step")?
-            .parse()
-            .map_err(|e| bad(format!("adam_step: {e}")))?;
-        let lr: f32 = parse("learning_rate")?
-            .parse()
-            .map_err(|e| bad(format!("learning_rate: {e}")))?;
-        let mut m = Vec::new();
-        let mut v = Vec::new();
-        let mut missing = None;
-        self.ppo.policy.visit(&mut |p| match (
-            ck.tensor(&format!("optimizer.m.{}", p.name)),
-            ck.tensor(&format!("optimizer.v.{}", p.name)),
-        ) {
-            (Some(a), Some(b)) if a.len() == p.len() && b.len() == p.len() => {
-                m.push(a.to_vec());
-                v.push(b.to_vec());
-            }
-            _ => missing = Some(p.name.clone()),
-        });
-        if let Some(name) = missing {
-            return Err(bad(format!(
-                "optimizer state for {name} missing or of the wrong size"
-            )));
-        }
-        ck.load_into(&mut self.ppo.policy)?;
-        self.ppo.optimizer.m = m;
-        self.ppo.optimizer.v = v;
-        self.ppo.optimizer.step = adam_step;
-        self.ppo.optimizer.config.learning_rate = lr;
-        self.iteration = iteration;
-        self.total_steps = total_steps;
-        Ok(())
-    }
-
-    /// Writes `training.csv` (and `training.png` with the `plot` feature) into `dir`.
-    pub fn write_logs(&self, dir: &Path) -> Result<()> {
-        write_csv(&dir.join("training.csv"), &self.history)?;
-        #[cfg(feature = "plot")]
-        crate::plot::training_curve(&dir.join("training.png"), &self.history)?;
-        Ok(())
-    }
-}
-
-/// Writes iteration logs as CSV (one column per figure and per reward term).
-pub fn write_csv(path: &Path, logs: &[IterationLog]) -> Result<()> {
-    let io = |source| PolicyError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| PolicyError::Io {
-            path: dir.display().to_string(),
-            source,
-        })?;
-    }
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
-    let terms: Vec<String> = logs
-        .first()
-        .map(|l| l.reward_terms.iter().map(|t| t.0.clone()).collect())
-        .unwrap_or_default();
-    write!(f, "iteration,total_steps,mean_return,mean_episode_length,value_loss,surrogate_loss,entropy,kl,learning_rate,grad_norm,steps_per_s").map_err(io)?;
-    for t in &terms {
-        write!(f, ",reward/{t}").map_err(io)?;
-    }
-    writeln!(f).map_err(io)?;
-    for l in logs {
-        let u = &l.update;
-        write!(
-            f,
-            "{},{},{},{},{},{},{},{},{},{},{}",
-            l.iteration,
-            l.total_steps,
-            l.mean_return,
-            l.mean_episode_length,
-            u.value_loss,
-            u.surrogate_loss,
-            u.entropy,
-            u.kl,
-            u.learning_rate,
-            u.grad_norm,
-            l.steps_per_s
+        checkpoint::save(
+            path,
+            &self.ppo.policy,
+            &optimizer_tensors(&self.ppo.policy, opt),
+            &meta,
         )
-        .map_err(io)?;
-        for t in &terms {
-            let v = l
-                .reward_terms
-                .iter()
-                .find(|x| &x.0 == t)
-                .map_or(f64::NAN, |x| x.1);
-            write!(f, ",{v}").map_err(io)?;
-        }
-        writeln!(f).map_err(io)?;
     }
-    f.flush().map_err(io)
+
+    fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
+        restore(
+            path,
+            "actor_critic",
+            &mut self.ppo.policy,
+            &mut self.ppo.optimizer,
+        )
+    }
 }
 
-mod erased {
-    /// Serialises a config to JSON text (configs are plain data; this cannot fail for them).
-    pub trait Json {
-        fn to_json(&self) -> String;
+/// BC + DAgger as an [`Algorithm`]: iteration 0 is behaviour cloning, every later one a
+/// DAgger iteration. A checkpoint holds the student and its optimiser; the aggregated
+/// buffer is not stored (it would be gigabytes), so after a resume it refills from the
+/// resumed student's own rollouts.
+pub struct DaggerTrainer<Env: DistillEnv, T: Teacher> {
+    /// The distillation state (student, optimiser, buffer).
+    pub dagger: Dagger,
+    /// The environments.
+    pub env: Env,
+    /// The teacher that labels.
+    pub teacher: T,
+}
+
+impl<Env: DistillEnv, T: Teacher> Algorithm for DaggerTrainer<Env, T> {
+    fn name(&self) -> &'static str {
+        "dagger"
     }
-    impl<T: serde::Serialize> Json for T {
-        fn to_json(&self) -> String {
-            serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+
+    fn iterate(&mut self, iteration: usize, seed: u64, _par: Par) -> Result<Iteration> {
+        let cfg = self.dagger.config.clone();
+        let steps = if iteration == 0 {
+            cfg.bc_steps
+        } else {
+            cfg.steps_per_iteration
+        };
+        let mse = self
+            .dagger
+            .collect(&mut self.env, &mut self.teacher, steps, iteration > 0)?;
+        let epochs = cfg.epochs_base + cfg.epochs_per_iteration * iteration;
+        let mut loss = f64::NAN;
+        for e in 0..epochs {
+            loss = f64::from(self.dagger.train_epoch(seed ^ e as u64)?);
         }
+        Ok(Iteration {
+            steps: steps as u64,
+            figures: vec![
+                ("train_loss".into(), loss),
+                ("collection_mse".into(), f64::from(mse)),
+                ("buffer_steps".into(), self.dagger.buffer_steps() as f64),
+                ("epochs".into(), epochs as f64),
+            ],
+        })
+    }
+
+    fn save(&self, path: &Path, mut meta: BTreeMap<String, String>) -> Result<()> {
+        let opt = &self.dagger.optimizer;
+        meta.insert("kind".into(), "student".into());
+        meta.insert("config".into(), to_json(&self.dagger.student.config));
+        meta.insert("dagger".into(), to_json(&self.dagger.config));
+        meta.insert("adam_step".into(), opt.step.to_string());
+        meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
+        checkpoint::save(
+            path,
+            &self.dagger.student,
+            &optimizer_tensors(&self.dagger.student, opt),
+            &meta,
+        )
+    }
+
+    fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
+        restore(
+            path,
+            "student",
+            &mut self.dagger.student,
+            &mut self.dagger.optimizer,
+        )
     }
 }

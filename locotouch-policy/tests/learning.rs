@@ -121,10 +121,10 @@ fn ppo_improves_the_pendulum_policy() {
         progress: false,
         ..RunnerConfig::default()
     };
-    let mut runner = PpoRunner::new(env, policy, ppo, cfg).unwrap();
-    let before = evaluate(&mut runner.ppo.policy);
+    let mut runner = PpoRunner::ppo(env, policy, ppo, cfg).unwrap();
+    let before = evaluate(&mut runner.algorithm.ppo.policy);
     runner.learn(60).unwrap();
-    let after = evaluate(&mut runner.ppo.policy);
+    let after = evaluate(&mut runner.algorithm.ppo.policy);
     assert!(
         before < -900.0,
         "an untrained policy should not hold the pendulum up ({before})"
@@ -145,15 +145,21 @@ fn training_is_deterministic_and_resumes_without_losing_progress() {
             seed: 5,
             ..RunnerConfig::default()
         };
-        PpoRunner::new(Pendulum::new(4, 5).with_reward_scale(0.1), policy, ppo, cfg).unwrap()
+        PpoRunner::ppo(Pendulum::new(4, 5).with_reward_scale(0.1), policy, ppo, cfg).unwrap()
     };
     let mut a = make();
     a.learn(3).unwrap();
     let mut b = make();
     b.learn(3).unwrap();
     let (mut pa, mut pb) = (Vec::new(), Vec::new());
-    a.ppo.policy.visit(&mut |p| pa.extend_from_slice(&p.value));
-    b.ppo.policy.visit(&mut |p| pb.extend_from_slice(&p.value));
+    a.algorithm
+        .ppo
+        .policy
+        .visit(&mut |p| pa.extend_from_slice(&p.value));
+    b.algorithm
+        .ppo
+        .policy
+        .visit(&mut |p| pb.extend_from_slice(&p.value));
     assert_eq!(pa, pb, "same seed, same result");
     let path = dir.join("ck.safetensors");
     a.save(&path).unwrap();
@@ -161,14 +167,20 @@ fn training_is_deterministic_and_resumes_without_losing_progress() {
     c.resume(&path).unwrap();
     assert_eq!(c.iteration, 3);
     assert_eq!(c.total_steps, a.total_steps);
-    assert_eq!(c.ppo.optimizer.step, a.ppo.optimizer.step);
     assert_eq!(
-        c.ppo.optimizer.config.learning_rate,
-        a.ppo.optimizer.config.learning_rate
+        c.algorithm.ppo.optimizer.step,
+        a.algorithm.ppo.optimizer.step
     );
-    assert_eq!(c.ppo.optimizer.m, a.ppo.optimizer.m);
+    assert_eq!(
+        c.algorithm.ppo.optimizer.config.learning_rate,
+        a.algorithm.ppo.optimizer.config.learning_rate
+    );
+    assert_eq!(c.algorithm.ppo.optimizer.m, a.algorithm.ppo.optimizer.m);
     let mut pc = Vec::new();
-    c.ppo.policy.visit(&mut |p| pc.extend_from_slice(&p.value));
+    c.algorithm
+        .ppo
+        .policy
+        .visit(&mut |p| pc.extend_from_slice(&p.value));
     assert_eq!(pa, pc);
     assert!(
         checkpoint::config_path(&path).is_file(),
@@ -328,7 +340,7 @@ fn results_are_bit_identical_whatever_the_thread_count() {
             threads,
             ..RunnerConfig::default()
         };
-        let mut r = PpoRunner::new(
+        let mut r = PpoRunner::ppo(
             Pendulum::new(8, 11).with_reward_scale(0.1),
             policy,
             ppo,
@@ -337,8 +349,93 @@ fn results_are_bit_identical_whatever_the_thread_count() {
         .unwrap();
         r.learn(2).unwrap();
         let mut p = Vec::new();
-        r.ppo.policy.visit(&mut |x| p.extend_from_slice(&x.value));
+        r.algorithm
+            .ppo
+            .policy
+            .visit(&mut |x| p.extend_from_slice(&x.value));
         p
     };
     assert_eq!(run(Threads::Single), run(Threads::Count(2)));
+}
+
+#[test]
+fn the_same_runner_drives_dagger_logs_it_and_resumes_it() {
+    use locotouch_policy::{DaggerTrainer, Runner};
+    let dir = std::env::temp_dir().join(format!("locotouch-dagger-{}", std::process::id()));
+    let make = || {
+        let cfg = DaggerConfig {
+            bc_steps: 400,
+            dagger_iterations: 1,
+            steps_per_iteration: 200,
+            epochs_base: 2,
+            epochs_per_iteration: 1,
+            batch_steps: 200,
+            ..DaggerConfig::default()
+        };
+        let dagger = Dagger::new(
+            cfg,
+            Student::new(cue_student(Memory::Gru)).unwrap(),
+            Par::Seq,
+        )
+        .unwrap();
+        let trainer = DaggerTrainer {
+            dagger,
+            env: CueMemoryTask::new(10, 10, 17, 13, 3),
+            teacher: CueOracle,
+        };
+        Runner::new(
+            trainer,
+            RunnerConfig {
+                progress: false,
+                log_dir: Some(dir.clone()),
+                ..RunnerConfig::default()
+            },
+        )
+    };
+    let mut runner = make();
+    runner.learn(2).unwrap();
+    assert_eq!(runner.total_steps, 600);
+    assert_eq!(runner.history[1].get("buffer_steps"), Some(600.0));
+    let csv = std::fs::read_to_string(dir.join("training.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.contains("train_loss") && header.contains("collection_mse"),
+        "{header}"
+    );
+    assert_eq!(csv.lines().count(), 3);
+    let mut resumed = make();
+    resumed
+        .resume(&dir.join("dagger_last.safetensors"))
+        .unwrap();
+    assert_eq!((resumed.iteration, resumed.total_steps), (2, 600));
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    runner
+        .algorithm
+        .dagger
+        .student
+        .visit(&mut |p| a.extend_from_slice(&p.value));
+    resumed
+        .algorithm
+        .dagger
+        .student
+        .visit(&mut |p| b.extend_from_slice(&p.value));
+    assert_eq!(a, b);
+    assert_eq!(
+        resumed.algorithm.dagger.optimizer.step,
+        runner.algorithm.dagger.optimizer.step
+    );
+    // A PPO checkpoint is not a DAgger checkpoint.
+    let (policy, ppo) = pendulum_setup(1);
+    let mut p = PpoRunner::ppo(
+        Pendulum::new(2, 1),
+        policy,
+        ppo,
+        RunnerConfig {
+            progress: false,
+            ..RunnerConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(p.resume(&dir.join("dagger_last.safetensors")).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
 }
