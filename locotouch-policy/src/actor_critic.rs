@@ -144,7 +144,10 @@ impl ActorCritic {
     ) -> Result<()> {
         check_len("actor observations", batch * self.config.obs_dim, obs.len())?;
         check_len("actions", batch * self.config.actions, out.len())?;
-        out.copy_from_slice(self.actor.forward(obs, batch, &mut self.actor_cache, par));
+        out.copy_from_slice(
+            self.actor
+                .forward_inference(obs, batch, &mut self.actor_cache, par),
+        );
         Ok(())
     }
 
@@ -162,10 +165,12 @@ impl ActorCritic {
             critic_obs.len(),
         )?;
         check_len("values", batch, out.len())?;
-        out.copy_from_slice(
-            self.critic
-                .forward(critic_obs, batch, &mut self.critic_cache, par),
-        );
+        out.copy_from_slice(self.critic.forward_inference(
+            critic_obs,
+            batch,
+            &mut self.critic_cache,
+            par,
+        ));
         Ok(())
     }
 

@@ -30,8 +30,12 @@ fn expm1_nonpositive(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting rounds to an integer
-    let x = x.clamp(-87.0, 0.0);
-    let n = (x * LOG2E + ROUND) - ROUND;
+    let x = x.max(-87.0).min(0.0);
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
+    // The integer n sits in the low mantissa bits of t: integer arithmetic only, so the loop
+    // vectorises (a float-to-int `as` conversion saturates and blocks that).
+    let n_int = t.to_bits().wrapping_sub(ROUND.to_bits());
     let r = x - n * LN2_HI - n * LN2_LO;
     // exp(r) - 1 = r + r^2/2 + ... + r^7/5040 on |r| <= ln2 / 2.
     let p = r
@@ -40,7 +44,7 @@ fn expm1_nonpositive(x: f32) -> f32 {
                 + r * (1.0 / 6.0
                     + r * (1.0 / 24.0
                         + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-    let scale = f32::from_bits(((n as i32 + 127) << 23) as u32);
+    let scale = f32::from_bits(n_int.wrapping_add(127) << 23);
     // exp(x) - 1 = 2^n (exp(r) - 1) + (2^n - 1).
     scale * p + (scale - 1.0)
 }
@@ -50,10 +54,17 @@ impl Activation {
     #[inline]
     pub fn forward(self, x: &[f32], y: &mut [f32]) {
         match self {
-            Activation::Elu => y.iter_mut().zip(x).for_each(|(y, &x)| {
-                let e = expm1_nonpositive(x);
-                *y = if x > 0.0 { x } else { e };
-            }),
+            // Compiled for the best instruction set the CPU has (AVX-512, AVX2...): the
+            // polynomial vectorises, 16 lanes at a time where AVX-512 is available.
+            Activation::Elu => pulp::Arch::new().dispatch(
+                #[inline(always)]
+                || {
+                    y.iter_mut().zip(x).for_each(|(y, &x)| {
+                        let e = expm1_nonpositive(x);
+                        *y = if x > 0.0 { x } else { e };
+                    })
+                },
+            ),
             Activation::Relu => y.iter_mut().zip(x).for_each(|(y, &x)| *y = x.max(0.0)),
             Activation::Identity => y.copy_from_slice(x),
         }
@@ -63,10 +74,15 @@ impl Activation {
     #[inline]
     pub fn forward_inplace(self, x: &mut [f32]) {
         match self {
-            Activation::Elu => x.iter_mut().for_each(|x| {
-                let e = expm1_nonpositive(*x);
-                *x = if *x > 0.0 { *x } else { e };
-            }),
+            Activation::Elu => pulp::Arch::new().dispatch(
+                #[inline(always)]
+                || {
+                    x.iter_mut().for_each(|x| {
+                        let e = expm1_nonpositive(*x);
+                        *x = if *x > 0.0 { *x } else { e };
+                    })
+                },
+            ),
             Activation::Relu => x.iter_mut().for_each(|x| *x = x.max(0.0)),
             Activation::Identity => {}
         }

@@ -75,7 +75,8 @@ impl Mlp {
         self.layers.last().map_or(0, Linear::outputs)
     }
 
-    /// Forward for `batch` rows of `x`; the output is `cache.output()`.
+    /// Forward for `batch` rows of `x`, keeping what [`Mlp::backward`] needs; the output is
+    /// `cache.output()`.
     pub fn forward<'c>(
         &self,
         x: &[f32],
@@ -83,16 +84,42 @@ impl Mlp {
         cache: &'c mut MlpCache,
         par: Par,
     ) -> &'c [f32] {
-        cache.batch = batch;
         ensure_len(&mut cache.input, x.len());
         cache.input.copy_from_slice(x);
+        self.forward_from(None, batch, cache, par)
+    }
+
+    /// Forward for inference only: like [`Mlp::forward`] without keeping a copy of the input
+    /// (so `backward` must not follow).
+    pub fn forward_inference<'c>(
+        &self,
+        x: &[f32],
+        batch: usize,
+        cache: &'c mut MlpCache,
+        par: Par,
+    ) -> &'c [f32] {
+        self.forward_from(Some(x), batch, cache, par)
+    }
+
+    fn forward_from<'c>(
+        &self,
+        x: Option<&[f32]>,
+        batch: usize,
+        cache: &'c mut MlpCache,
+        par: Par,
+    ) -> &'c [f32] {
+        cache.batch = batch;
         cache.outs.resize_with(self.layers.len(), Vec::new);
         let n = self.layers.len();
         for (k, layer) in self.layers.iter().enumerate() {
             let (done, rest) = cache.outs.split_at_mut(k);
             let out = &mut rest[0];
             ensure_len(out, batch * layer.outputs());
-            let input = if k == 0 { &cache.input } else { &done[k - 1] };
+            let input = match (k, x) {
+                (0, Some(x)) => x,
+                (0, None) => &cache.input,
+                _ => &done[k - 1],
+            };
             layer.forward(input, batch, out, par);
             let act = if k + 1 == n {
                 self.output_activation

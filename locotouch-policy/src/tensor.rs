@@ -44,6 +44,8 @@ pub fn gemm(
     debug_assert_eq!(c.len(), m * n);
     debug_assert_eq!(a.len(), m * k);
     debug_assert_eq!(b.len(), k * n);
+    // Small products (batch-1 control steps) lose more to thread hand-off than they gain.
+    let par = if m * n * k < (1 << 20) { Par::Seq } else { par };
     let beta = if accumulate {
         Accum::Add
     } else {
