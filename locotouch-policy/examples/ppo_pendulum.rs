@@ -11,8 +11,8 @@ use std::path::PathBuf;
 
 use clap::Parser;
 use locotouch_policy::{
-    Activation, ActorCritic, ActorCriticConfig, LrSchedule, Pendulum, PpoConfig, Runner,
-    RunnerConfig, StepBuffers, Threads, VecEnv,
+    ActorCritic, ActorCriticConfig, LrSchedule, Pendulum, PpoConfig, Runner, RunnerConfig,
+    StepBuffers, Threads, VecEnv,
 };
 
 /// PPO on Pendulum-v1.
@@ -56,35 +56,6 @@ struct Args {
     lr: f32,
 }
 
-/// The hyper-parameters this example trains with.
-pub fn pendulum_configs(seed: u64) -> (ActorCriticConfig, PpoConfig) {
-    let policy = ActorCriticConfig {
-        obs_dim: 3,
-        critic_obs_dim: 3,
-        actions: 1,
-        actor_hidden: vec![64, 64],
-        critic_hidden: vec![64, 64],
-        activation: Activation::Elu,
-        initial_std: 1.0,
-        seed,
-    };
-    let ppo = PpoConfig {
-        steps_per_env: 128,
-        epochs: 10,
-        minibatches: 4,
-        gamma: 0.95,
-        lambda: 0.95,
-        entropy_coef: 0.0,
-        value_coef: 0.5,
-        clipped_value_loss: false,
-        learning_rate: 1e-3,
-        schedule: LrSchedule::Adaptive { kl_target: 0.01 },
-        max_grad_norm: 1.0,
-        ..PpoConfig::default()
-    };
-    (policy, ppo)
-}
-
 /// Mean return of the deterministic policy over `episodes` fresh episodes.
 fn evaluate(policy: &mut ActorCritic, episodes: usize, seed: u64) -> Result<f64, Box<dyn Error>> {
     let mut env = Pendulum::new(episodes, seed);
@@ -107,7 +78,8 @@ fn evaluate(policy: &mut ActorCritic, episodes: usize, seed: u64) -> Result<f64,
 
 fn main() -> Result<(), Box<dyn Error>> {
     let args = Args::parse();
-    let (policy, mut ppo) = pendulum_configs(args.seed);
+    let policy = ActorCriticConfig::pendulum(args.seed);
+    let mut ppo = PpoConfig::pendulum();
     ppo.gamma = args.gamma;
     ppo.epochs = args.epochs;
     ppo.minibatches = args.minibatches;

@@ -49,6 +49,20 @@ impl Default for ActorCriticConfig {
 }
 
 impl ActorCriticConfig {
+    /// The Pendulum-v1 recipe: 3 inputs, [64, 64] ELU, 1 action, initial std 1.
+    pub fn pendulum(seed: u64) -> Self {
+        Self {
+            obs_dim: 3,
+            critic_obs_dim: 3,
+            actions: 1,
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+            activation: Activation::Elu,
+            initial_std: 1.0,
+            seed,
+        }
+    }
+
     /// Checks widths and the initial standard deviation.
     pub fn validated(self) -> Result<Self> {
         for (name, v) in [

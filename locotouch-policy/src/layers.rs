@@ -30,7 +30,7 @@ fn expm1_nonpositive(x: f32) -> f32 {
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting rounds to an integer
-    let x = x.max(-87.0).min(0.0);
+    let x = x.clamp(-87.0, 0.0);
     let t = x * LOG2E + ROUND;
     let n = t - ROUND;
     // The integer n sits in the low mantissa bits of t: integer arithmetic only, so the loop
@@ -61,7 +61,8 @@ impl Activation {
                 || {
                     y.iter_mut().zip(x).for_each(|(y, &x)| {
                         let e = expm1_nonpositive(x);
-                        *y = if x > 0.0 { x } else { e };
+                        // NaN takes the `x` branch, so it propagates.
+                        *y = if x <= 0.0 { e } else { x };
                     })
                 },
             ),
@@ -79,7 +80,7 @@ impl Activation {
                 || {
                     x.iter_mut().for_each(|x| {
                         let e = expm1_nonpositive(*x);
-                        *x = if *x > 0.0 { *x } else { e };
+                        *x = if *x <= 0.0 { e } else { *x };
                     })
                 },
             ),
@@ -120,6 +121,10 @@ mod fast_math_tests {
         }
         assert!(worst < 3e-7, "worst absolute error {worst}");
         assert_eq!(super::expm1_nonpositive(0.0), 0.0);
+        let mut v = [f32::NAN, -1.0, 2.0];
+        super::Activation::Elu.forward_inplace(&mut v);
+        assert!(v[0].is_nan(), "ELU must propagate NaN");
+        assert!((v[1] - (-1.0f32).exp_m1()).abs() < 1e-6 && v[2] == 2.0);
     }
 }
 

@@ -66,34 +66,35 @@ pub fn training_curve(path: &Path, logs: &[IterationLog]) -> Result<()> {
     let root = BitMapBackend::new(path, (1200, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let (left, right) = root.split_horizontally(600);
-    let mut c = ChartBuilder::on(&left)
-        .caption(left_name, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..x_max, lo..hi)
-        .map_err(|e| plot_err(path, e))?;
-    c.configure_mesh()
-        .x_desc("environment steps")
-        .label_style(("sans-serif", 13))
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
-    c.draw_series(LineSeries::new(pts, BLUE.stroke_width(2)))
-        .map_err(|e| plot_err(path, e))?;
-    let mut c = ChartBuilder::on(&right)
-        .caption(right_name, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..x_max, 0.0..v_hi)
-        .map_err(|e| plot_err(path, e))?;
-    c.configure_mesh()
-        .x_desc("environment steps")
-        .label_style(("sans-serif", 13))
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
-    c.draw_series(LineSeries::new(vloss, RED.stroke_width(2)))
-        .map_err(|e| plot_err(path, e))?;
+    panel(&left, left_name, pts, x_max, lo..hi, BLUE).map_err(|e| plot_err(path, e))?;
+    panel(&right, right_name, vloss, x_max, 0.0..v_hi, RED).map_err(|e| plot_err(path, e))?;
     root.present().map_err(|e| plot_err(path, e))?;
+    Ok(())
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+type PlotResult<'a> =
+    std::result::Result<(), DrawingAreaErrorKind<<BitMapBackend<'a> as DrawingBackend>::ErrorType>>;
+
+/// One titled line chart against environment steps.
+fn panel<'a>(
+    area: &Area<'a>,
+    title: &str,
+    pts: Vec<(f64, f64)>,
+    x_max: f64,
+    y: std::ops::Range<f64>,
+    color: RGBColor,
+) -> PlotResult<'a> {
+    let mut c = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, y)?;
+    c.configure_mesh()
+        .x_desc("environment steps")
+        .label_style(("sans-serif", 13))
+        .draw()?;
+    c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?;
     Ok(())
 }

@@ -80,6 +80,26 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
+    /// The Pendulum-v1 recipe (with rewards scaled by 0.1 in training): 128 steps per env,
+    /// 10 epochs of 4 mini-batches, gamma 0.95, no entropy bonus, unclipped value loss with
+    /// coefficient 0.5, adaptive learning rate from 1e-3 (KL target 0.01).
+    pub fn pendulum() -> Self {
+        Self {
+            steps_per_env: 128,
+            epochs: 10,
+            minibatches: 4,
+            gamma: 0.95,
+            lambda: 0.95,
+            entropy_coef: 0.0,
+            value_coef: 0.5,
+            clipped_value_loss: false,
+            learning_rate: 1e-3,
+            schedule: LrSchedule::Adaptive { kl_target: 0.01 },
+            max_grad_norm: 1.0,
+            ..Self::default()
+        }
+    }
+
     /// Checks the ranges.
     pub fn validated(self) -> Result<Self> {
         let bad = |name, value: f64, reason| {

@@ -6,9 +6,9 @@ use std::collections::BTreeMap;
 
 use locotouch_policy::checkpoint;
 use locotouch_policy::{
-    Activation, ActorCritic, ActorCriticConfig, CueMemoryTask, CueOracle, Dagger, DaggerConfig,
-    LrSchedule, Memory, Module, Par, Pendulum, PolicyError, PpoConfig, PpoRunner, RunnerConfig,
-    StepBuffers, Student, StudentConfig, StudentRuntime, Threads, VecEnv,
+    ActorCritic, ActorCriticConfig, CueMemoryTask, CueOracle, Dagger, DaggerConfig, Memory, Module,
+    Par, Pendulum, PolicyError, PpoConfig, PpoRunner, RunnerConfig, StepBuffers, Student,
+    StudentConfig, StudentRuntime, Threads, VecEnv,
 };
 
 fn cue_student(memory: Memory) -> StudentConfig {
@@ -74,28 +74,13 @@ fn a_memoryless_student_provably_fails_the_memory_task() {
 }
 
 fn pendulum_setup(seed: u64) -> (ActorCriticConfig, PpoConfig) {
-    let policy = ActorCriticConfig {
-        obs_dim: 3,
-        critic_obs_dim: 3,
-        actions: 1,
-        actor_hidden: vec![64, 64],
-        critic_hidden: vec![64, 64],
-        activation: Activation::Elu,
-        initial_std: 1.0,
-        seed,
-    };
+    // The example's recipe with shorter rollouts, so that the test stays quick.
     let ppo = PpoConfig {
         steps_per_env: 64,
-        epochs: 10,
         minibatches: 8,
-        gamma: 0.95,
-        entropy_coef: 0.0,
-        value_coef: 0.5,
-        clipped_value_loss: false,
-        schedule: LrSchedule::Adaptive { kl_target: 0.01 },
-        ..PpoConfig::default()
+        ..PpoConfig::pendulum()
     };
-    (policy, ppo)
+    (ActorCriticConfig::pendulum(seed), ppo)
 }
 
 fn evaluate(policy: &mut ActorCritic) -> f64 {

@@ -65,9 +65,13 @@ proptest! {
         }
     }
 
+    /// The object must lie on the supporting plate in both poses (otherwise the supported
+    /// length, and with it the load per length, changes): cylinders up to 0.12 m long within
+    /// 15 mm of the centre line stay inside the +-0.097 m support after a one-pitch shift.
     #[test]
     fn shifting_the_pose_by_one_pitch_shifts_the_map_by_one_row_or_column(
-        shape in cylinder(), x in -0.03f64..0.03, y in -0.02f64..0.02, yaw in -0.5f64..0.5, mass in 0.5f64..2.5,
+        shape in (0.03f64..0.07, 0.10f64..0.12).prop_map(|(radius_m, length_m)| ObjectShape::Cylinder { radius_m, length_m }),
+        x in -0.03f64..0.03, y in -0.015f64..0.015, yaw in -0.5f64..0.5, mass in 0.5f64..2.5,
         model in prop::sample::select(vec![TaxelModel::Intersect, TaxelModel::Expanded])
     ) {
         let l = SensorLayout::go1_back();
