@@ -1,0 +1,30 @@
+//! # locotouch-go1
+//!
+//! The Unitree Go1 low-level protocol for the LocoTouch deployment: [`LowCmd`] (614 bytes) and
+//! [`LowState`] (807 bytes) encoded and decoded exactly as on the wire, with the SDK's CRC in
+//! its plain and "encrypted" forms ([`CrcMode`]). Decoding never panics; values the wire
+//! cannot carry are refused before sending. The UDP transport, safety layer and the 50 Hz
+//! runtime follow.
+//!
+//! ## Quick start
+//!
+//! ```
+//! use locotouch_go1::{CrcMode, LowCmd, LOW_CMD_LEN};
+//! use locotouch_env::default_joint_pos;
+//!
+//! # fn main() -> Result<(), locotouch_go1::ProtocolError> {
+//! let cmd = LowCmd::position(&default_joint_pos(), 25.0, 0.5);
+//! let bytes = cmd.encode(CrcMode::Plain)?;
+//! assert_eq!(bytes.len(), LOW_CMD_LEN);
+//! assert_eq!(LowCmd::decode(&bytes, CrcMode::Plain)?, cmd);
+//! # Ok(())
+//! # }
+//! ```
+
+mod protocol;
+
+pub use protocol::{
+    CrcMode, HEAD, Imu, LOW_CMD_LEN, LOW_LEVEL, LOW_STATE_LEN, LowCmd, LowState, MODE_DAMPING,
+    MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
+    from_wire_order, to_wire_order,
+};

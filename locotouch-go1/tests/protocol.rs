@@ -1,0 +1,175 @@
+//! The wire format: layout, CRC, round trips, refusals, and decoders on arbitrary bytes.
+
+#![allow(clippy::unwrap_used)]
+
+use locotouch_go1::{
+    CrcMode, LOW_CMD_LEN, LOW_STATE_LEN, LowCmd, LowState, MotorState, POS_STOP_F, ProtocolError,
+    VEL_STOP_F, crc32_words,
+};
+use proptest::prelude::*;
+
+/// CRC-32/MPEG-2 (poly 0x04C11DB7, init 0xFFFFFFFF, no reflection, no final XOR), bytewise.
+fn crc32_mpeg2(data: &[u8]) -> u32 {
+    let mut crc: u32 = 0xFFFF_FFFF;
+    for &byte in data {
+        crc ^= u32::from(byte) << 24;
+        for _ in 0..8 {
+            crc = if crc & 0x8000_0000 != 0 {
+                (crc << 1) ^ 0x04C1_1DB7
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
+}
+
+#[test]
+fn the_sdk_crc_is_mpeg2_over_big_endian_words() {
+    // Independent formulation: rewrite each little-endian word big-endian, then CRC-32/MPEG-2.
+    let data: Vec<u8> = (0..608u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    let be: Vec<u8> = data
+        .chunks_exact(4)
+        .flat_map(|w| [w[3], w[2], w[1], w[0]])
+        .collect();
+    assert_eq!(crc32_words(&data, 152), crc32_mpeg2(&be));
+    // The check value of CRC-32/MPEG-2 for "123456789" is 0x0376E6E7.
+    assert_eq!(crc32_mpeg2(b"123456789"), 0x0376_E6E7);
+}
+
+#[test]
+fn a_position_command_has_the_documented_layout() {
+    let q = [
+        0.1, 0.9, -1.8, -0.1, 0.9, -1.8, 0.1, 0.9, -1.8, -0.1, 0.9, -1.8,
+    ];
+    let b = LowCmd::position(&q, 25.0, 0.5)
+        .encode(CrcMode::Plain)
+        .unwrap();
+    assert_eq!(b.len(), LOW_CMD_LEN);
+    assert_eq!(&b[0..3], &[0xFE, 0xEF, 0xFF]);
+    // Motor 0 at 22: mode, q, dq, tau, Kp x 32 = 800, Kd x 16 = 8.
+    assert_eq!(b[22], 0x0A);
+    assert_eq!(f32::from_le_bytes(b[23..27].try_into().unwrap()), 0.1);
+    assert_eq!(f32::from_le_bytes(b[27..31].try_into().unwrap()), 0.0);
+    assert_eq!(i16::from_le_bytes([b[31], b[32]]), 0);
+    assert_eq!(i16::from_le_bytes([b[33], b[34]]), 800);
+    assert_eq!(i16::from_le_bytes([b[35], b[36]]), 8);
+    // Motor 12 (unused) keeps the SDK's initial command: loops disabled.
+    let o = 22 + 12 * 27;
+    assert_eq!(b[o], 0x0A);
+    assert_eq!(
+        f32::from_le_bytes(b[o + 1..o + 5].try_into().unwrap()),
+        POS_STOP_F
+    );
+    assert_eq!(
+        f32::from_le_bytes(b[o + 5..o + 9].try_into().unwrap()),
+        VEL_STOP_F
+    );
+    // CRC over the first 152 words, stored at 610.
+    assert_eq!(
+        u32::from_le_bytes(b[610..614].try_into().unwrap()),
+        crc32_words(&b, 152)
+    );
+}
+
+#[test]
+fn commands_and_states_round_trip_in_both_crc_forms() {
+    let q = [0.3; 12];
+    let cmd = LowCmd::position(&q, 20.0, 0.25);
+    for mode in [CrcMode::Plain, CrcMode::Encrypted] {
+        let b = cmd.encode(mode).unwrap();
+        assert_eq!(LowCmd::decode(&b, mode).unwrap(), cmd);
+        let other = if mode == CrcMode::Plain {
+            CrcMode::Encrypted
+        } else {
+            CrcMode::Plain
+        };
+        assert!(matches!(
+            LowCmd::decode(&b, other),
+            Err(ProtocolError::Crc { .. })
+        ));
+    }
+    let mut s = LowState {
+        tick: 12345,
+        foot_force: [10, 20, 30, 40],
+        wireless_remote: vec![7; 40],
+        ..LowState::default()
+    };
+    s.imu.quaternion = [1.0, 0.0, 0.0, 0.0];
+    s.imu.gyroscope = [0.1, -0.2, 0.3];
+    s.motors[5] = MotorState {
+        mode: 10,
+        q: 0.9,
+        dq: -1.0,
+        ddq: 3.0,
+        tau_est: 1.5,
+        temperature: 40,
+    };
+    let b = s.encode(CrcMode::Plain);
+    assert_eq!(b.len(), LOW_STATE_LEN);
+    assert_eq!(u32::from_le_bytes(b[755..759].try_into().unwrap()), 12345);
+    assert_eq!(LowState::decode(&b, CrcMode::Plain).unwrap(), s);
+}
+
+#[test]
+fn values_the_wire_cannot_carry_are_refused() {
+    let mut q = [0.0; 12];
+    assert!(matches!(
+        LowCmd::position(&q, 2000.0, 0.5).encode(CrcMode::Plain),
+        Err(ProtocolError::Unrepresentable { field: "kp", .. })
+    ));
+    assert!(
+        LowCmd::position(&q, 25.0, f32::NAN)
+            .encode(CrcMode::Plain)
+            .is_err()
+    );
+    q[4] = f32::NAN;
+    assert!(matches!(
+        LowCmd::position(&q, 25.0, 0.5).encode(CrcMode::Plain),
+        Err(ProtocolError::Unrepresentable { motor: 4, .. })
+    ));
+}
+
+#[test]
+fn corrupt_packets_are_errors() {
+    let b = LowCmd::default().encode(CrcMode::Plain).unwrap();
+    assert!(matches!(
+        LowCmd::decode(&b[..600], CrcMode::Plain),
+        Err(ProtocolError::Length { .. })
+    ));
+    let mut flipped = b;
+    flipped[100] ^= 1;
+    assert!(matches!(
+        LowCmd::decode(&flipped, CrcMode::Plain),
+        Err(ProtocolError::Crc { .. })
+    ));
+    let mut head = b;
+    head[0] = 0;
+    assert!(matches!(
+        LowCmd::decode(&head, CrcMode::Plain),
+        Err(ProtocolError::Header { .. })
+    ));
+}
+
+proptest! {
+    #[test]
+    fn decoders_survive_arbitrary_bytes(bytes in prop::collection::vec(any::<u8>(), 0..1000)) {
+        let _ = LowCmd::decode(&bytes, CrcMode::Plain);
+        let _ = LowState::decode(&bytes, CrcMode::Encrypted);
+    }
+
+    #[test]
+    fn decoders_survive_arbitrary_bytes_of_the_right_length(
+        cmd in prop::collection::vec(any::<u8>(), LOW_CMD_LEN..=LOW_CMD_LEN),
+        state in prop::collection::vec(any::<u8>(), LOW_STATE_LEN..=LOW_STATE_LEN),
+    ) {
+        let mut cmd = cmd;
+        cmd[0] = 0xFE; cmd[1] = 0xEF; cmd[2] = 0xFF;
+        let c = crc32_words(&cmd, 152).to_le_bytes();
+        cmd[610..614].copy_from_slice(&c);
+        prop_assert!(LowCmd::decode(&cmd, CrcMode::Plain).is_ok());
+        let _ = LowState::decode(&state, CrcMode::Plain);
+    }
+}
