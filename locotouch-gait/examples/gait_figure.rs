@@ -61,12 +61,10 @@ fn main() -> Result<(), Box<dyn Error>> {
                 })
                 .collect()
         };
-        // One panel per ratio, with t_ext and t_tol marked; the last panel overlays them all.
-        for (k, (ratio, color)) in ratios.iter().zip(colors).enumerate() {
-            let t_prev = ratio * t_ref;
-            let b = p.breakpoints(t_prev, t_ref);
-            let mut chart = ChartBuilder::on(&panels[k])
-                .caption(format!("t_prev = {ratio} t'_prev"), ("sans-serif", 20))
+        // One set of axes per panel: air time against f_sym.
+        let axes = |area, title: &str| -> Result<_, Box<dyn Error>> {
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 20))
                 .margin(12)
                 .x_label_area_size(40)
                 .y_label_area_size(45)
@@ -77,6 +75,13 @@ fn main() -> Result<(), Box<dyn Error>> {
                 .y_desc("f_sym")
                 .label_style(("sans-serif", 14))
                 .draw()?;
+            Ok(chart)
+        };
+        // One panel per ratio, with t_ext and t_tol marked; the last panel overlays them all.
+        for (k, (ratio, color)) in ratios.iter().zip(colors).enumerate() {
+            let t_prev = ratio * t_ref;
+            let b = p.breakpoints(t_prev, t_ref);
+            let mut chart = axes(&panels[k], &format!("t_prev = {ratio} t'_prev"))?;
             chart.draw_series(LineSeries::new([(0.0, 0.0), (t_max, 0.0)], BLACK.mix(0.4)))?;
             if t_prev > t_ref {
                 for (t, name) in [(b.t_ext_s, "t_ext"), (b.t_tol_s, "t_tol")] {
@@ -101,18 +106,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             }
             chart.draw_series(LineSeries::new(curve(t_prev), color.stroke_width(3)))?;
         }
-        let mut chart = ChartBuilder::on(&panels[5])
-            .caption("all ratios", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(45)
-            .build_cartesian_2d(0.0..t_max, y_range.clone())?;
-        chart
-            .configure_mesh()
-            .x_desc("current air time t (s)")
-            .y_desc("f_sym")
-            .label_style(("sans-serif", 14))
-            .draw()?;
+        let mut chart = axes(&panels[5], "all ratios")?;
         for (ratio, color) in ratios.iter().zip(colors) {
             chart
                 .draw_series(LineSeries::new(curve(ratio * t_ref), color.stroke_width(2)))?
