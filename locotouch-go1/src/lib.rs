@@ -3,8 +3,9 @@
 //! The Unitree Go1 low-level protocol for the LocoTouch deployment: [`LowCmd`] (614 bytes) and
 //! [`LowState`] (807 bytes) encoded and decoded exactly as on the wire, with the SDK's CRC in
 //! its plain and "encrypted" forms ([`CrcMode`]). Decoding never panics; values the wire
-//! cannot carry are refused before sending. The UDP transport, safety layer and the 50 Hz
-//! runtime follow.
+//! cannot carry are refused before sending. [`UdpLink`] sends commands to the motion
+//! controller (192.168.123.10:8007 by default) and receives states, counting timeouts and
+//! rejected datagrams. The 500 Hz loop thread, safety layer and the 50 Hz runtime follow.
 //!
 //! ## Quick start
 //!
@@ -22,9 +23,11 @@
 //! ```
 
 mod protocol;
+mod udp;
 
 pub use protocol::{
     CrcMode, HEAD, Imu, LOW_CMD_LEN, LOW_LEVEL, LOW_STATE_LEN, LowCmd, LowState, MODE_DAMPING,
     MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
     from_wire_order, to_wire_order,
 };
+pub use udp::{LinkError, LinkStats, UdpConfig, UdpLink};
