@@ -5,7 +5,10 @@
 //! its plain and "encrypted" forms ([`CrcMode`]). Decoding never panics; values the wire
 //! cannot carry are refused before sending. [`UdpLink`] sends commands to the motion
 //! controller (192.168.123.10:8007 by default) and receives states, counting timeouts and
-//! rejected datagrams. The 500 Hz loop thread, safety layer and the 50 Hz runtime follow.
+//! rejected datagrams. [`Supervisor`] is the deployment state machine (lie down, stand up,
+//! policy, zero-command policy, damping) with the safety rules: SDK target clamps, the action
+//! bound, NaN actions, missed states, stale tactile frames and power protection, each ending in
+//! a safe state with its reason. The 500 Hz loop thread and the 50 Hz runtime follow.
 //!
 //! ## Quick start
 //!
@@ -23,6 +26,7 @@
 //! ```
 
 mod protocol;
+mod safety;
 mod udp;
 
 pub use protocol::{
@@ -30,4 +34,5 @@ pub use protocol::{
     MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
     from_wire_order, to_wire_order,
 };
+pub use safety::{Button, Fault, Mode, SafetyConfig, Supervisor, TickInput, TickOutput};
 pub use udp::{LinkError, LinkStats, UdpConfig, UdpLink};

@@ -1,0 +1,333 @@
+//! The deployment state machine and its safety rules.
+//!
+//! Modes, driven by the gamepad as on the authors' robot: down -> lie down, up -> stand up
+//! (both interpolate over 2 s), left -> policy, right -> zero-command policy. In the policy
+//! modes any `|0.25 a|` above 1.8 rad, a NaN action or a stale tactile stream moves the robot
+//! to standing; a missed state for more than 50 ms, or the SDK's power protection, moves it to
+//! damping. Every fault is reported with its reason. Joint targets are always clamped to the
+//! SDK limits before they leave.
+
+use serde::{Deserialize, Serialize};
+
+use locotouch_env::{ActionMap, NUM_JOINTS, default_joint_pos, sdk_target_limits};
+
+use crate::protocol::{LowCmd, MODE_DAMPING, MotorCmd};
+
+/// The robot's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Moving to (or holding) the lying pose.
+    LieDown,
+    /// Moving to the standing pose.
+    StandUp,
+    /// Holding the standing pose.
+    Stand,
+    /// The policy drives the joints with the operator's command.
+    Policy,
+    /// The policy drives the joints with a zero command.
+    ZeroCommandPolicy,
+    /// All motors damped (after a fault that makes position control unsafe).
+    Damping,
+}
+
+/// Why the supervisor left the policy (or gave up control).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Fault {
+    /// `|scale * a|` of a joint exceeded the limit, rad.
+    ActionTooLarge {
+        /// Joint index (FR, FL, RR, RL x hip, thigh, calf).
+        joint: usize,
+        /// `|scale * a|`, rad.
+        value: f32,
+    },
+    /// The action held NaN or infinity.
+    NonFiniteAction,
+    /// No LowState for this long, s.
+    StateTimeout {
+        /// Age of the last state, s.
+        age_s: f64,
+    },
+    /// The tactile stream is stale, s.
+    TactileStale {
+        /// Age of the last tactile frame, s.
+        age_s: f64,
+    },
+    /// The SDK-style power protection tripped, W.
+    PowerProtect {
+        /// Estimated mechanical power, W.
+        watts: f32,
+    },
+}
+
+/// Gamepad buttons the state machine listens to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Button {
+    /// D-pad up: stand up.
+    Up,
+    /// D-pad down: lie down.
+    Down,
+    /// D-pad left: policy.
+    Left,
+    /// D-pad right: zero-command policy.
+    Right,
+}
+
+/// Safety parameters. Defaults are the authors' deployment values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// Largest `|0.25 a|` allowed, rad. Default 1.8 (student / locomotion; the teacher used 2.5).
+    pub max_action_rad: f32,
+    /// Longest gap between LowStates, s. Default 0.05.
+    pub state_timeout_s: f64,
+    /// Oldest tactile frame the policy may act on, s. Default 0.1.
+    pub tactile_timeout_s: f64,
+    /// Stand-up and lie-down interpolation time, s. Default 2.
+    pub interpolation_s: f64,
+    /// Gains while standing up, lying down and standing. Default 200 / 2 (the authors' stand-up).
+    pub stand_kp: f32,
+    /// See `stand_kp`. Default 2.
+    pub stand_kd: f32,
+    /// Gains under the policy. Default 25 / 0.5.
+    pub policy_kp: f32,
+    /// See `policy_kp`. Default 0.5.
+    pub policy_kd: f32,
+    /// The lying pose, rad. Default hips 0, thighs 1.2, calves -2.7 (folded, inside the SDK limits).
+    pub lie_pose: [f32; NUM_JOINTS],
+    /// The action map (default pose, 0.25 scale). The standing pose is its default pose.
+    pub action_map: ActionMap,
+    /// Power-protection level 1..=10: the limit is `level / 10 * 1000 W`. Default 10.
+    pub power_level: u8,
+    /// Consecutive-excess counter that trips the power protection. Default 10.
+    pub power_trip_count: u32,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        let mut lie = [0.0; NUM_JOINTS];
+        for leg in 0..4 {
+            lie[3 * leg + 1] = 1.2;
+            lie[3 * leg + 2] = -2.7;
+        }
+        Self {
+            max_action_rad: 1.8,
+            state_timeout_s: 0.05,
+            tactile_timeout_s: 0.1,
+            interpolation_s: 2.0,
+            stand_kp: 200.0,
+            stand_kd: 2.0,
+            policy_kp: 25.0,
+            policy_kd: 0.5,
+            lie_pose: lie,
+            action_map: ActionMap {
+                default_joint_pos: default_joint_pos(),
+                ..ActionMap::default()
+            },
+            power_level: 10,
+            power_trip_count: 10,
+        }
+    }
+}
+
+/// What the supervisor reads at each low-level tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickInput {
+    /// Now, s (monotonic).
+    pub now_s: f64,
+    /// Measured joint positions, rad (from the last LowState).
+    pub q: [f32; NUM_JOINTS],
+    /// Measured joint velocities, rad/s.
+    pub dq: [f32; NUM_JOINTS],
+    /// Estimated joint torques, N m.
+    pub tau_est: [f32; NUM_JOINTS],
+    /// Age of the last LowState, s.
+    pub state_age_s: f64,
+    /// Age of the last tactile frame, s (`None` without a tactile policy).
+    pub tactile_age_s: Option<f64>,
+    /// A button pressed since the last tick.
+    pub button: Option<Button>,
+    /// The newest policy action (raw, before the 0.25 scale), if one arrived.
+    pub action: Option<[f32; NUM_JOINTS]>,
+}
+
+/// What the supervisor decided.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutput {
+    /// The command to send.
+    pub cmd: LowCmd,
+    /// The mode after this tick.
+    pub mode: Mode,
+    /// A fault raised at this tick.
+    pub fault: Option<Fault>,
+}
+
+/// The deployment state machine.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    config: SafetyConfig,
+    mode: Mode,
+    from: [f32; NUM_JOINTS],
+    started_s: f64,
+    targets: [f32; NUM_JOINTS],
+    power_counter: u32,
+}
+
+impl Supervisor {
+    /// Starts in damping: nothing moves until the operator asks.
+    pub fn new(config: SafetyConfig) -> Self {
+        Self {
+            config,
+            mode: Mode::Damping,
+            from: [0.0; NUM_JOINTS],
+            started_s: 0.0,
+            targets: default_joint_pos(),
+            power_counter: 0,
+        }
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    fn begin(&mut self, mode: Mode, input: &TickInput) {
+        self.mode = mode;
+        self.from = input.q;
+        self.started_s = input.now_s;
+    }
+
+    fn clamp(targets: &mut [f32; NUM_JOINTS]) {
+        for (t, (lo, hi)) in targets.iter_mut().zip(sdk_target_limits()) {
+            *t = t.clamp(lo, hi);
+        }
+    }
+
+    fn interpolate(&self, to: &[f32; NUM_JOINTS], now_s: f64) -> ([f32; NUM_JOINTS], bool) {
+        let s = ((now_s - self.started_s) / self.config.interpolation_s).clamp(0.0, 1.0) as f32;
+        let mut out = [0.0; NUM_JOINTS];
+        for i in 0..NUM_JOINTS {
+            out[i] = self.from[i] + s * (to[i] - self.from[i]);
+        }
+        (out, s >= 1.0)
+    }
+
+    /// One low-level tick.
+    pub fn tick(&mut self, input: &TickInput) -> TickOutput {
+        let c = self.config.clone();
+        let mut fault = None;
+        // State freshness and power protection apply in every mode.
+        if input.state_age_s > c.state_timeout_s {
+            fault = Some(Fault::StateTimeout {
+                age_s: input.state_age_s,
+            });
+            self.mode = Mode::Damping;
+        }
+        let watts: f32 = input
+            .tau_est
+            .iter()
+            .zip(&input.dq)
+            .map(|(t, v)| (t * v).abs())
+            .sum();
+        let limit = f32::from(c.power_level.clamp(1, 10)) / 10.0 * 1000.0;
+        if watts > limit {
+            self.power_counter += 1;
+        } else {
+            self.power_counter = self.power_counter.saturating_sub(1);
+        }
+        if self.power_counter > c.power_trip_count && fault.is_none() {
+            fault = Some(Fault::PowerProtect { watts });
+            self.mode = Mode::Damping;
+        }
+        // Operator.
+        if fault.is_none() {
+            match (input.button, self.mode) {
+                (Some(Button::Down), _) => self.begin(Mode::LieDown, input),
+                (Some(Button::Up), _) => self.begin(Mode::StandUp, input),
+                (
+                    Some(b @ (Button::Left | Button::Right)),
+                    Mode::Stand | Mode::Policy | Mode::ZeroCommandPolicy,
+                ) => {
+                    if self.mode == Mode::Stand {
+                        // Entering policy mode: hold the standing pose until the first action.
+                        self.targets = c.action_map.default_joint_pos;
+                    }
+                    self.mode = if b == Button::Left {
+                        Mode::Policy
+                    } else {
+                        Mode::ZeroCommandPolicy
+                    };
+                }
+                _ => {}
+            }
+        }
+        // Policy checks.
+        if fault.is_none() && matches!(self.mode, Mode::Policy | Mode::ZeroCommandPolicy) {
+            if let Some(age) = input.tactile_age_s.filter(|&a| a > c.tactile_timeout_s) {
+                fault = Some(Fault::TactileStale { age_s: age });
+            } else if let Some(a) = input.action {
+                if a.iter().any(|v| !v.is_finite()) {
+                    fault = Some(Fault::NonFiniteAction);
+                } else if let Some((joint, value)) = a
+                    .iter()
+                    .map(|v| (c.action_map.scale * v).abs())
+                    .enumerate()
+                    .find(|(_, v)| *v > c.max_action_rad)
+                {
+                    fault = Some(Fault::ActionTooLarge { joint, value });
+                } else {
+                    let mut scaled = [0.0; NUM_JOINTS];
+                    // Checked above: finite and 12 wide, so the map cannot fail.
+                    if c.action_map
+                        .apply(&a, &mut scaled, &mut self.targets)
+                        .is_err()
+                    {
+                        fault = Some(Fault::NonFiniteAction);
+                    }
+                }
+            }
+            if fault.is_some() {
+                self.begin(Mode::StandUp, input);
+            }
+        }
+        let stand = c.action_map.default_joint_pos;
+        let cmd = match self.mode {
+            Mode::Damping => {
+                let mut cmd = LowCmd::default();
+                for m in &mut cmd.motors {
+                    *m = MotorCmd {
+                        mode: MODE_DAMPING,
+                        q: 0.0,
+                        dq: 0.0,
+                        tau: 0.0,
+                        kp: 0.0,
+                        kd: 0.0,
+                    };
+                }
+                cmd
+            }
+            Mode::LieDown => {
+                let (mut t, _) = self.interpolate(&c.lie_pose, input.now_s);
+                Self::clamp(&mut t);
+                LowCmd::position(&t, c.stand_kp, c.stand_kd)
+            }
+            Mode::StandUp | Mode::Stand => {
+                let (mut t, done) = self.interpolate(&stand, input.now_s);
+                if done {
+                    self.mode = Mode::Stand;
+                }
+                Self::clamp(&mut t);
+                LowCmd::position(&t, c.stand_kp, c.stand_kd)
+            }
+            Mode::Policy | Mode::ZeroCommandPolicy => {
+                let mut t = self.targets;
+                Self::clamp(&mut t);
+                LowCmd::position(&t, c.policy_kp, c.policy_kd)
+            }
+        };
+        TickOutput {
+            cmd,
+            mode: self.mode,
+            fault,
+        }
+    }
+}
