@@ -3,7 +3,8 @@
 //! The LocoTouch transport task. This part is what simulation and the robot share, so that
 //! they cannot drift apart: the joint order and [`ActionMap`], the observation groups
 //! ([`ObservationBuilder`]: term-major history, noise, scales, the masked object state) and
-//! the recording format ([`recording`], version 1). The rapier world follows (issue 4).
+//! the recording format ([`recording`], version 1) and the reward terms with the authors' weight
+//! table ([`rewards`]). The rapier world follows (issue 4).
 //!
 //! ## Quick start
 //!
@@ -29,6 +30,7 @@ mod action;
 mod error;
 mod observation;
 pub mod recording;
+pub mod rewards;
 
 pub use action::{ActionMap, Joint, NUM_JOINTS, default_joint_pos, joint_index, sdk_target_limits};
 pub use error::{EnvError, Result};
