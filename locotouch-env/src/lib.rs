@@ -3,8 +3,8 @@
 //! The LocoTouch transport task. This part is what simulation and the robot share, so that
 //! they cannot drift apart: the joint order and [`ActionMap`], the observation groups
 //! ([`ObservationBuilder`]: term-major history, noise, scales, the masked object state) and
-//! the recording format ([`recording`], version 1) and the reward terms with the authors' weight
-//! table ([`rewards`]). The rapier world follows (issue 4).
+//! the recording format ([`recording`], version 1), the reward terms with the authors' weight
+//! table ([`rewards`]) and the command curriculum ([`commands`]). The rapier world follows (issue 4).
 //!
 //! ## Quick start
 //!
@@ -27,6 +27,7 @@
 //! ```
 
 mod action;
+pub mod commands;
 mod error;
 mod observation;
 pub mod recording;
