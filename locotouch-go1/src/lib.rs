@@ -8,7 +8,9 @@
 //! rejected datagrams. [`Supervisor`] is the deployment state machine (lie down, stand up,
 //! policy, zero-command policy, damping) with the safety rules: SDK target clamps, the action
 //! bound, NaN actions, missed states, stale tactile frames and power protection, each ending in
-//! a safe state with its reason. The 500 Hz loop thread and the 50 Hz runtime follow.
+//! a safe state with its reason. [`spawn_low_level`] runs the 500 Hz loop on its own thread,
+//! fed through non-blocking latest-value slots ([`Latest`]); [`EchoRobot`] stands in for the
+//! robot on loopback. The full 50 Hz runtime (policy, tactile and gamepad threads) follows.
 //!
 //! ## Quick start
 //!
@@ -25,14 +27,18 @@
 //! # }
 //! ```
 
+mod echo_robot;
 mod protocol;
+mod runtime;
 mod safety;
 mod udp;
 
+pub use echo_robot::EchoRobot;
 pub use protocol::{
     CrcMode, HEAD, Imu, LOW_CMD_LEN, LOW_LEVEL, LOW_STATE_LEN, LowCmd, LowState, MODE_DAMPING,
     MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
     from_wire_order, to_wire_order,
 };
+pub use runtime::{Latest, LoopHandle, LoopInputs, LoopReport, Read, spawn_low_level};
 pub use safety::{Button, Fault, Mode, SafetyConfig, Supervisor, TickInput, TickOutput};
 pub use udp::{LinkError, LinkStats, UdpConfig, UdpLink};
