@@ -30,6 +30,8 @@ pub const PROPRIO_TERMS: [(&str, usize); 6] = [
     ("joint_vel", 12),
     ("last_action", 12),
 ];
+/// The widths of [`PROPRIO_TERMS`], for the term-major writer.
+const PROPRIO_WIDTHS: [usize; 6] = [3, 3, 3, 12, 12, 12];
 /// Values per proprioceptive frame.
 pub const PROPRIO_FRAME: usize = 45;
 /// Values per object-state frame.
@@ -318,8 +320,7 @@ impl ObservationBuilder {
     /// The noisy proprioception group (270): what teacher and student both see first.
     pub fn write_proprio(&self, out: &mut [f32]) -> Result<()> {
         Self::check("proprioception group", self.proprio_dim(), out.len())?;
-        let widths: Vec<usize> = PROPRIO_TERMS.iter().map(|t| t.1).collect();
-        Self::write_term_major(&self.policy_proprio, self.head, &widths, out);
+        Self::write_term_major(&self.policy_proprio, self.head, &PROPRIO_WIDTHS, out);
         Ok(())
     }
 
@@ -336,8 +337,7 @@ impl ObservationBuilder {
     pub fn write_critic(&self, out: &mut [f32]) -> Result<()> {
         Self::check("critic observation", self.teacher_dim(), out.len())?;
         let (p, o) = out.split_at_mut(self.proprio_dim());
-        let widths: Vec<usize> = PROPRIO_TERMS.iter().map(|t| t.1).collect();
-        Self::write_term_major(&self.critic_proprio, self.head, &widths, p);
+        Self::write_term_major(&self.critic_proprio, self.head, &PROPRIO_WIDTHS, p);
         Self::write_term_major(&self.critic_object, self.head, &[OBJECT_FRAME], o);
         Ok(())
     }
@@ -380,6 +380,13 @@ mod tests {
             joint_vel: [20.0 * k; 12],
             last_action: [k; 12],
         }
+    }
+
+    #[test]
+    fn the_width_table_matches_the_terms() {
+        let widths: Vec<usize> = PROPRIO_TERMS.iter().map(|t| t.1).collect();
+        assert_eq!(widths, PROPRIO_WIDTHS);
+        assert_eq!(PROPRIO_WIDTHS.iter().sum::<usize>(), PROPRIO_FRAME);
     }
 
     #[test]

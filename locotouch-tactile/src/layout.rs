@@ -125,54 +125,6 @@ impl SensorLayout {
         }
         Ok((row - 1) * self.cols + (col - 1))
     }
-
-    /// The 0-based rows whose footprint of length `size_x_m` (centred on the row) contains `x_m`.
-    #[inline]
-    pub(crate) fn rows_covering(&self, x_m: f64, size_x_m: f64) -> std::ops::Range<usize> {
-        covering(
-            self.first_center_x_m - x_m,
-            self.row_pitch_m,
-            0.5 * size_x_m,
-            self.rows,
-        )
-    }
-
-    /// The 0-based columns whose footprint of width `size_y_m` contains `y_m`.
-    #[inline]
-    pub(crate) fn cols_covering(&self, y_m: f64, size_y_m: f64) -> std::ops::Range<usize> {
-        covering(
-            self.first_center_y_m - y_m,
-            self.col_pitch_m,
-            0.5 * size_y_m,
-            self.cols,
-        )
-    }
-}
-
-/// Indices k in 0..n with |offset - k * pitch| <= half, as a range.
-///
-/// Uses truncating casts instead of `floor`/`ceil`, which are library calls on baseline x86-64
-/// and dominated the replay's profile.
-#[inline]
-fn covering(offset: f64, pitch: f64, half: f64, n: usize) -> std::ops::Range<usize> {
-    let inv = 1.0 / pitch;
-    let lo = (offset - half) * inv;
-    let hi = (offset + half) * inv;
-    if !(hi >= 0.0 && lo <= n as f64 - 1.0 && lo <= hi) {
-        return 0..0;
-    }
-    // ceil(lo) for lo > -1 .. n; floor(hi) for hi >= 0.
-    let lo_i = if lo <= 0.0 {
-        0
-    } else {
-        let t = lo as usize;
-        if (t as f64) < lo { t + 1 } else { t }
-    };
-    let hi_i = (hi as usize).min(n - 1);
-    if lo_i > hi_i {
-        return 0..0;
-    }
-    lo_i..hi_i + 1
 }
 
 /// A binary contact map over a layout, row-major (row 1 first, column 1 first).
@@ -397,19 +349,6 @@ mod tests {
         assert_eq!(l.index(2, 1).unwrap(), 13);
         assert!(l.index(0, 1).is_err());
         assert!(l.index(18, 1).is_err());
-    }
-
-    #[test]
-    fn covering_finds_the_overlapping_footprints() {
-        let l = SensorLayout::go1_back();
-        // Row 9 (0-based 8) is centred at x = 0; a point at x = 0 lies only in it for the
-        // physical size, and still only in it for the expanded size (4 mm overlap each side).
-        assert_eq!(l.rows_covering(0.0, 0.0113), 8..9);
-        assert_eq!(l.rows_covering(0.0, 0.0183), 8..9);
-        // Half a pitch from the centre: in the gap for the physical size, in both for expanded.
-        assert_eq!(l.rows_covering(0.00715, 0.0113), 0..0);
-        assert_eq!(l.rows_covering(0.00715, 0.0183), 7..9);
-        assert_eq!(l.rows_covering(1.0, 0.0183), 0..0);
     }
 
     #[test]

@@ -119,6 +119,8 @@ pub struct TactileModel {
     config: ModelConfig,
     footprint_x_m: f64,
     footprint_y_m: f64,
+    /// Footprint lookups along rows (x) and columns (y), shared with the [`Binner`].
+    axes: (Axis, Axis),
     kernel: [f64; 3],
     scratch: Vec<f64>,
 }
@@ -151,6 +153,7 @@ impl TactileModel {
         let sum = 1.0 + 2.0 * e;
         Self {
             scratch: vec![0.0; layout.len()],
+            axes: Axis::pair(&layout, footprint_x_m, footprint_y_m),
             layout,
             config,
             footprint_x_m,
@@ -187,7 +190,7 @@ impl TactileModel {
     /// A binner that gathers many contacts into a small histogram before spreading them over
     /// the taxels: one add per contact instead of one per covered taxel.
     pub(crate) fn binner(&self) -> Binner {
-        Binner::new(&self.layout, self.footprint_x_m, self.footprint_y_m)
+        Binner::new(self.axes)
     }
 
     /// Adds one contact's force to every taxel whose footprint contains it (no filtering).
@@ -199,15 +202,17 @@ impl TactileModel {
         force_n: f64,
         forces: &mut TaxelForces,
     ) {
-        let rows = self.layout.rows_covering(x_in_base_m, self.footprint_x_m);
-        if rows.is_empty() {
+        let (ax, ay) = self.axes;
+        let Some((r0, nr)) = ax.covering(x_in_base_m) else {
             return;
-        }
-        let cols = self.layout.cols_covering(y_in_base_m, self.footprint_y_m);
+        };
+        let Some((c0, nc)) = ay.covering(y_in_base_m) else {
+            return;
+        };
         let n_cols = self.layout.cols;
         let f = forces.force_n_mut();
-        for r in rows {
-            for c in cols.clone() {
+        for r in r0..r0 + nr {
+            for c in c0..c0 + nc {
                 f[r * n_cols + c] += force_n;
             }
         }
@@ -315,6 +320,24 @@ struct Axis {
 }
 
 impl Axis {
+    /// The row (x) and column (y) axes of `layout` for footprints of the given size, m.
+    fn pair(layout: &SensorLayout, footprint_x_m: f64, footprint_y_m: f64) -> (Self, Self) {
+        (
+            Self::new(
+                layout.first_center_x_m,
+                layout.row_pitch_m,
+                footprint_x_m,
+                layout.rows,
+            ),
+            Self::new(
+                layout.first_center_y_m,
+                layout.col_pitch_m,
+                footprint_y_m,
+                layout.cols,
+            ),
+        )
+    }
+
     fn new(first_center_m: f64, pitch_m: f64, footprint_m: f64, n: usize) -> Self {
         let half_in_pitches = 0.5 * footprint_m / pitch_m;
         Self {
@@ -327,6 +350,9 @@ impl Axis {
     }
 
     /// (first covering index, count) of the cells whose footprint contains `p`.
+    ///
+    /// Uses truncating casts instead of `floor`/`ceil`, which are library calls on baseline
+    /// x86-64 and dominated the replay's profile.
     #[inline(always)]
     fn covering(&self, p: f64) -> Option<(usize, usize)> {
         let t = (self.first_center_m - p) * self.inv_pitch;
@@ -355,19 +381,7 @@ pub(crate) struct Binner {
 }
 
 impl Binner {
-    fn new(layout: &SensorLayout, footprint_x_m: f64, footprint_y_m: f64) -> Self {
-        let x = Axis::new(
-            layout.first_center_x_m,
-            layout.row_pitch_m,
-            footprint_x_m,
-            layout.rows,
-        );
-        let y = Axis::new(
-            layout.first_center_y_m,
-            layout.col_pitch_m,
-            footprint_y_m,
-            layout.cols,
-        );
+    fn new((x, y): (Axis, Axis)) -> Self {
         let hist = vec![0.0; x.n * x.slots * y.n * y.slots];
         Self { x, y, hist }
     }
@@ -485,6 +499,20 @@ mod tests {
             "gauss".parse::<TaxelModel>(),
             Err(TactileError::UnknownModel(_))
         ));
+    }
+
+    #[test]
+    fn covering_finds_the_overlapping_footprints() {
+        let l = SensorLayout::go1_back();
+        let rows = |size: f64| Axis::pair(&l, size, size).0;
+        // Row 9 (0-based 8) is centred at x = 0; a point at x = 0 lies only in it for the
+        // physical size, and still only in it for the expanded size (4 mm overlap each side).
+        assert_eq!(rows(0.0113).covering(0.0), Some((8, 1)));
+        assert_eq!(rows(0.0183).covering(0.0), Some((8, 1)));
+        // Half a pitch from the centre: in the gap for the physical size, in both for expanded.
+        assert_eq!(rows(0.0113).covering(0.00715), None);
+        assert_eq!(rows(0.0183).covering(0.00715), Some((7, 2)));
+        assert_eq!(rows(0.0183).covering(1.0), None);
     }
 
     #[test]
