@@ -36,7 +36,10 @@ pub enum EnvError {
         /// What is wrong.
         message: String,
     },
-    /// I/O on a recording.
+    /// A robot model file could not be used.
+    #[error("robot model: {0}")]
+    Model(String),
+    /// I/O on a recording or a model file.
     #[error("recording I/O: {0}")]
     Io(#[from] std::io::Error),
 }

@@ -1,10 +1,30 @@
 //! # locotouch-env
 //!
-//! The LocoTouch transport task. This part is what simulation and the robot share, so that
-//! they cannot drift apart: the joint order and [`ActionMap`], the observation groups
-//! ([`ObservationBuilder`]: term-major history, noise, scales, the masked object state) and
-//! the recording format ([`recording`], version 1), the reward terms with the authors' weight
-//! table ([`rewards`]) and the command curriculum ([`commands`]). The rapier world follows (issue 4).
+//! The LocoTouch transport task. The task definition is what simulation and the robot share, so
+//! that they cannot drift apart: the joint order and [`ActionMap`], the observation groups
+//! ([`ObservationBuilder`]: term-major history, noise, scales, the masked object state), the
+//! recording format ([`recording`], version 1), the reward terms with the authors' weight table
+//! ([`rewards`]) and the command curriculum ([`commands`]).
+//!
+//! With the default feature `sim`: the rapier world ([`world`]: the Go1 loaded from an MJCF
+//! file through `rapier3d-mjcf`, its back cover and 221-taxel skin fed by the engine's contact
+//! forces, explicit PD torques), the task around one robot (`TransportEnv`: commands,
+//! observations, tactile signal chain, every reward term, terminations, domain randomisation,
+//! pushes) and `BatchEnv`, which steps many with rayon, bit-identically for any thread count.
+//!
+//! ```no_run
+//! # #[cfg(feature = "sim")]
+//! # fn main() -> Result<(), locotouch_env::EnvError> {
+//! use locotouch_env::{BatchEnv, EnvConfig};
+//! let mut batch = BatchEnv::new(EnvConfig::default(), 8, 42)?;
+//! let mut out = batch.new_step();
+//! batch.step(&vec![0.0; 8 * 12], &mut out)?; // rewards, terms, terminated / truncated, obs
+//! assert_eq!(batch.actor_dim(), 348); // the paper's "340": 270 proprio + 78 object state
+//! # Ok(())
+//! # }
+//! # #[cfg(not(feature = "sim"))]
+//! # fn main() {}
+//! ```
 //!
 //! ## Quick start
 //!
@@ -27,13 +47,23 @@
 //! ```
 
 mod action;
+#[cfg(feature = "sim")]
+mod batch;
 pub mod commands;
+#[cfg(feature = "sim")]
+pub mod env;
 mod error;
 mod observation;
 pub mod recording;
 pub mod rewards;
+#[cfg(feature = "sim")]
+pub mod world;
 
 pub use action::{ActionMap, Joint, NUM_JOINTS, default_joint_pos, joint_index, sdk_target_limits};
+#[cfg(feature = "sim")]
+pub use batch::{BatchEnv, BatchStep};
+#[cfg(feature = "sim")]
+pub use env::{EnvConfig, StepInfo, Task, TransportEnv};
 pub use error::{EnvError, Result};
 pub use observation::{
     OBJECT_FRAME, ObjectFrame, ObservationBuilder, ObservationConfig, PROPRIO_FRAME, PROPRIO_TERMS,

@@ -1,0 +1,1012 @@
+//! The transport task on one [`World`]: commands, observations, tactile readout, every reward
+//! term, terminations, resets with domain randomisation, and pushes.
+//!
+//! One [`TransportEnv`] is one robot; [`crate::BatchEnv`] steps many in parallel.
+
+use locotouch_gait::{GaitConfig, GaitReward, GaitState, TaskScore, TaskState};
+use locotouch_tactile::{
+    ContactPoint, SignalChain, SignalChainConfig, TactileModel, TaxelForces, TaxelMap, TaxelModel,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d::math::{Rotation, Vector};
+use serde::{Deserialize, Serialize};
+
+use crate::action::{ActionMap, NUM_JOINTS};
+use crate::commands::{CommandConfig, Curriculum};
+use crate::error::{EnvError, Result};
+use crate::observation::{ObjectFrame, ObservationBuilder, ObservationConfig, ProprioFrame};
+use crate::rewards::{self, DangerLimits, RewardWeights};
+use crate::world::{ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World};
+
+/// Number of logged reward terms (the rows of [`RewardWeights::named`]).
+pub const NUM_REWARD_TERMS: usize = 23;
+
+/// Which task the world poses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Task {
+    /// Carry an unsecured object (the paper's task).
+    #[default]
+    Transport,
+    /// Walk without an object (the locomotion-only baseline; object terms weigh 0 and a trunk
+    /// contact terminates).
+    LocomotionOnly,
+}
+
+/// Which observation groups exist (the paper's ablations are subsets).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObservationSet {
+    /// The privileged object state in the teacher's input (78 values). Default true.
+    pub object_state: bool,
+    /// The tactile map (2 x 17 x 13 binary, delayed). Default true.
+    pub tactile: bool,
+}
+
+impl Default for ObservationSet {
+    fn default() -> Self {
+        Self {
+            object_state: true,
+            tactile: true,
+        }
+    }
+}
+
+/// The object distribution: one shape kind with uniform ranges, resampled at every reset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObjectDistribution {
+    /// Shape kind. Default [`ObjectKind::Cylinder`].
+    pub kind: ObjectKind,
+    /// Radius range (cylinder, sphere), m. Default [0.03, 0.07].
+    pub radius_m: [f32; 2],
+    /// Length range (cylinder; box x/y edges), m. Default [0.1, 0.4].
+    pub length_m: [f32; 2],
+    /// Box height range, m. Default [0.04, 0.1].
+    pub box_height_m: [f32; 2],
+    /// Base mass, kg. Default 1.0.
+    pub base_mass_kg: f32,
+    /// Added mass range, kg. Default [-0.5, 1.5].
+    pub added_mass_kg: [f32; 2],
+    /// Friction range. Default [0.3, 1.0].
+    pub friction: [f32; 2],
+    /// Restitution range. Default [0.0, 0.2].
+    pub restitution: [f32; 2],
+    /// Spawn x range in the robot frame, m. Default [-0.05, 0.05].
+    pub x_m: [f32; 2],
+    /// Spawn y range, m. Default [-0.04, 0.04].
+    pub y_m: [f32; 2],
+    /// Spawn yaw range, rad. Default [-pi/6, pi/6].
+    pub yaw_rad: [f32; 2],
+    /// Gap between the object and the skin at spawn, m. Default [0.0015, 0.0065].
+    pub drop_m: [f32; 2],
+}
+
+/// Object shape families.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum ObjectKind {
+    /// Cylinders lying across the back.
+    #[default]
+    Cylinder,
+    /// Boxes.
+    Box,
+    /// Spheres.
+    Sphere,
+}
+
+impl Default for ObjectDistribution {
+    fn default() -> Self {
+        Self {
+            kind: ObjectKind::Cylinder,
+            radius_m: [0.03, 0.07],
+            length_m: [0.1, 0.4],
+            box_height_m: [0.04, 0.1],
+            base_mass_kg: 1.0,
+            added_mass_kg: [-0.5, 1.5],
+            friction: [0.3, 1.0],
+            restitution: [0.0, 0.2],
+            x_m: [-0.05, 0.05],
+            y_m: [-0.04, 0.04],
+            yaw_rad: [-std::f32::consts::FRAC_PI_6, std::f32::consts::FRAC_PI_6],
+            drop_m: [0.0015, 0.0065],
+        }
+    }
+}
+
+/// Domain randomisation at reset (the authors' ranges).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Randomization {
+    /// Added trunk mass, kg. Default [-1, 2].
+    pub base_added_mass_kg: [f32; 2],
+    /// Foot friction. Default [0.6, 1.5].
+    pub foot_friction: [f32; 2],
+    /// Foot restitution. Default [0, 0.3].
+    pub foot_restitution: [f32; 2],
+    /// Trunk (and skin) friction. Default [0.3, 1.0].
+    pub base_friction: [f32; 2],
+    /// Trunk restitution. Default [0, 0.2].
+    pub base_restitution: [f32; 2],
+    /// Robot spawn offset in x and y, m. Default 0.3 (uniform +-).
+    pub spawn_xy_m: f32,
+    /// Spawn height of the base, m. Default 0.28.
+    pub spawn_z_m: f32,
+    /// Joint offsets at spawn, rad (uniform +-). Default 0.03.
+    pub joint_offset_rad: f32,
+    /// Planar base speed at spawn, m/s (uniform +-). Default 0.01.
+    pub spawn_speed_m_s: f32,
+}
+
+impl Default for Randomization {
+    fn default() -> Self {
+        Self {
+            base_added_mass_kg: [-1.0, 2.0],
+            foot_friction: [0.6, 1.5],
+            foot_restitution: [0.0, 0.3],
+            base_friction: [0.3, 1.0],
+            base_restitution: [0.0, 0.2],
+            spawn_xy_m: 0.3,
+            spawn_z_m: 0.28,
+            joint_offset_rad: 0.03,
+            spawn_speed_m_s: 0.01,
+        }
+    }
+}
+
+/// Random pushes (the authors' transport settings).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Pushes {
+    /// Interval between robot pushes, s. Default [6, 10].
+    pub robot_interval_s: [f32; 2],
+    /// Robot push velocity half-ranges (x, y, z), m/s. Default [0.4, 0.3, 0.1].
+    pub robot_m_s: [f32; 3],
+    /// Interval between object pushes, s. Default [6, 8].
+    pub object_interval_s: [f32; 2],
+    /// Object push linear half-ranges, m/s. Default [0.3, 0.3, 0.2].
+    pub object_m_s: [f32; 3],
+    /// Object push angular half-ranges (roll, pitch, yaw rates), rad/s. Default [pi/20, pi/20, pi/5].
+    pub object_rad_s: [f32; 3],
+}
+
+impl Default for Pushes {
+    fn default() -> Self {
+        use std::f32::consts::PI;
+        Self {
+            robot_interval_s: [6.0, 10.0],
+            robot_m_s: [0.4, 0.3, 0.1],
+            object_interval_s: [6.0, 8.0],
+            object_m_s: [0.3, 0.3, 0.2],
+            object_rad_s: [PI / 20.0, PI / 20.0, PI / 5.0],
+        }
+    }
+}
+
+/// Termination thresholds (the authors' values).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Terminations {
+    /// Base tilt (angle between base z and world z) above this ends the episode, rad. Default pi/2.
+    pub max_tilt_rad: f32,
+    /// Base height below this ends the episode, m. Default 0.15.
+    pub min_base_height_m: f32,
+    /// A hip contact above this ends the episode, N. Default 1.
+    pub hip_force_n: f32,
+    /// (Locomotion only) a trunk contact above this ends the episode, N. Default 1.
+    pub trunk_force_n: f32,
+    /// The cylinder's roll (asin of its axis' height component) above this ends, rad. Default pi/3.
+    pub object_roll_rad: f32,
+}
+
+impl Default for Terminations {
+    fn default() -> Self {
+        Self {
+            max_tilt_rad: std::f32::consts::FRAC_PI_2,
+            min_base_height_m: 0.15,
+            hip_force_n: 1.0,
+            trunk_force_n: 1.0,
+            object_roll_rad: std::f32::consts::FRAC_PI_3,
+        }
+    }
+}
+
+/// Everything that defines the task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// Transport or locomotion only. Default transport.
+    pub task: Task,
+    /// Observation groups. Default: all.
+    pub observations: ObservationSet,
+    /// Episode length, s. Default 20 (the distillation environments use 10).
+    pub episode_length_s: f32,
+    /// Physics steps per policy step. Default 4 (50 Hz policy at dt 0.005 s).
+    pub decimation: usize,
+    /// Physics and actuation.
+    pub physics: PhysicsConfig,
+    /// Observation noise and scales.
+    pub observation: ObservationConfig,
+    /// Action scaling.
+    pub action: ActionMap,
+    /// Commands and curriculum.
+    pub commands: CommandConfig,
+    /// Reward weights.
+    pub rewards: RewardWeights,
+    /// Gait reward parameters.
+    pub gait: GaitConfig,
+    /// Object distribution.
+    pub objects: ObjectDistribution,
+    /// Domain randomisation.
+    pub randomization: Randomization,
+    /// Pushes.
+    pub pushes: Pushes,
+    /// Terminations.
+    pub terminations: Terminations,
+    /// Object danger bounds (reward term).
+    pub danger: DangerLimits,
+    /// Taxel model for the tactile map. Default [`TaxelModel::Expanded`].
+    pub taxel_model: TaxelModel,
+    /// Sensor signal chain (noise, 40 Hz hold, latency).
+    pub signal_chain: SignalChainConfig,
+    /// Base-height target of the reward, m. Default 0.27.
+    pub base_height_target_m: f32,
+    /// A foot is in contact above this force, N. Default 1.
+    pub foot_contact_n: f32,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            task: Task::Transport,
+            observations: ObservationSet::default(),
+            episode_length_s: 20.0,
+            decimation: 4,
+            physics: PhysicsConfig::default(),
+            observation: ObservationConfig::default(),
+            action: ActionMap::default(),
+            commands: CommandConfig::default(),
+            rewards: RewardWeights::default(),
+            gait: GaitConfig::default(),
+            objects: ObjectDistribution::default(),
+            randomization: Randomization::default(),
+            pushes: Pushes::default(),
+            terminations: Terminations::default(),
+            danger: DangerLimits::default(),
+            taxel_model: TaxelModel::Expanded,
+            signal_chain: SignalChainConfig::default(),
+            base_height_target_m: 0.27,
+            foot_contact_n: 1.0,
+        }
+    }
+}
+
+impl EnvConfig {
+    /// The locomotion-only baseline: no object, the object terms weigh 0.
+    pub fn locomotion_only() -> Self {
+        let gait = GaitConfig {
+            task_score: TaskScore::Locomotion,
+            ..GaitConfig::default()
+        };
+        Self {
+            task: Task::LocomotionOnly,
+            observations: ObservationSet {
+                object_state: false,
+                tactile: false,
+            },
+            rewards: RewardWeights::locomotion_only(),
+            gait,
+            ..Self::default()
+        }
+    }
+}
+
+/// What one policy step returns for one environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepInfo {
+    /// Total reward (weighted, times the policy step).
+    pub reward: f32,
+    /// Each term's weighted contribution, in [`RewardWeights::named`] order.
+    pub terms: [f32; NUM_REWARD_TERMS],
+    /// The episode ended by failure.
+    pub terminated: bool,
+    /// The episode ended by its time limit.
+    pub truncated: bool,
+}
+
+/// Episode-level bookkeeping, for logging and the curriculum.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpisodeStats {
+    /// Policy steps so far.
+    pub steps: u32,
+    /// Sum of the weighted linear-tracking reward.
+    pub lin_tracking_sum: f32,
+    /// Sum of the weighted angular-tracking reward.
+    pub ang_tracking_sum: f32,
+}
+
+/// One robot in its world with the task around it.
+pub struct TransportEnv {
+    config: EnvConfig,
+    world: World,
+    rng: ChaCha8Rng,
+    obs: ObservationBuilder,
+    gait_reward: GaitReward,
+    gait: GaitState,
+    tactile_model: TactileModel,
+    chain: SignalChain,
+    forces: TaxelForces,
+    contacts: ContactReadout,
+    skin_points: Vec<ContactPoint>,
+    command: [f32; 3],
+    scaled_action: [f32; NUM_JOINTS],
+    last_action: [f32; NUM_JOINTS],
+    targets: [f32; NUM_JOINTS],
+    dq_prev: [f32; NUM_JOINTS],
+    ddq: [f32; NUM_JOINTS],
+    foot_max_force: [f32; 4],
+    object_touched: bool,
+    object_spec: Option<ObjectSpec>,
+    episode: EpisodeStats,
+    last_episode: Option<EpisodeStats>,
+    next_command_s: f32,
+    next_robot_push_s: f32,
+    next_object_push_s: f32,
+    standing: bool,
+    zero_command_steps: u32,
+    standing_share: f32,
+}
+
+fn uniform(rng: &mut ChaCha8Rng, r: [f32; 2]) -> f32 {
+    if r[1] > r[0] {
+        rng.random_range(r[0]..r[1])
+    } else {
+        r[0]
+    }
+}
+
+fn sym(rng: &mut ChaCha8Rng, half: f32) -> f32 {
+    if half > 0.0 {
+        rng.random_range(-half..half)
+    } else {
+        0.0
+    }
+}
+
+fn quat(q: [f32; 4]) -> Rotation {
+    Rotation::from_xyzw(q[1], q[2], q[3], q[0]).normalize()
+}
+
+fn wxyz(r: Rotation) -> [f32; 4] {
+    [r.w, r.x, r.y, r.z]
+}
+
+impl TransportEnv {
+    /// Builds the environment on the Go1 model; every random draw comes from `seed`.
+    pub fn new(config: EnvConfig, seed: u64) -> Result<Self> {
+        let world = World::go1(config.physics.clone())?;
+        Self::with_world(config, world, seed)
+    }
+
+    /// Builds the environment on a given world (another robot model).
+    pub fn with_world(config: EnvConfig, world: World, seed: u64) -> Result<Self> {
+        if config.decimation == 0 {
+            return Err(EnvError::InvalidConfig {
+                name: "decimation",
+                value: 0.0,
+                reason: "must be >= 1",
+            });
+        }
+        if config.episode_length_s.is_nan() || config.episode_length_s <= 0.0 {
+            return Err(EnvError::InvalidConfig {
+                name: "episode_length_s",
+                value: f64::from(config.episode_length_s),
+                reason: "must be > 0",
+            });
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let obs = ObservationBuilder::new(config.observation.clone(), rng.random())?;
+        let gait_reward = GaitReward::new(config.gait.clone())
+            .map_err(|e| EnvError::Model(format!("gait config: {e}")))?;
+        let tactile_model = TactileModel::go1(config.taxel_model);
+        let layout = tactile_model.layout().clone();
+        let chain = SignalChain::new(
+            config.signal_chain.clone(),
+            layout.rows,
+            layout.cols,
+            rng.random(),
+        )
+        .map_err(|e| EnvError::Model(format!("signal chain: {e}")))?;
+        let forces = tactile_model.zero_forces();
+        let mut env = Self {
+            standing_share: config.commands.standing_share[0],
+            zero_command_steps: config.commands.zero_command_steps[0],
+            config,
+            world,
+            rng,
+            obs,
+            gait_reward,
+            gait: GaitState::new(),
+            tactile_model,
+            chain,
+            forces,
+            contacts: ContactReadout::default(),
+            skin_points: Vec::new(),
+            command: [0.0; 3],
+            scaled_action: [0.0; NUM_JOINTS],
+            last_action: [0.0; NUM_JOINTS],
+            targets: [0.0; NUM_JOINTS],
+            dq_prev: [0.0; NUM_JOINTS],
+            ddq: [0.0; NUM_JOINTS],
+            foot_max_force: [0.0; 4],
+            object_touched: false,
+            object_spec: None,
+            episode: EpisodeStats::default(),
+            last_episode: None,
+            next_command_s: 0.0,
+            next_robot_push_s: 0.0,
+            next_object_push_s: 0.0,
+            standing: false,
+        };
+        env.reset(None)?;
+        Ok(env)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.config
+    }
+
+    /// The physical world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Mutable access to the world (for scripted scenes and tests).
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// The current command (vx m/s, vy m/s, wz rad/s).
+    pub fn command(&self) -> [f32; 3] {
+        self.command
+    }
+
+    /// Replaces the current command until the next resample.
+    pub fn set_command(&mut self, command: [f32; 3]) {
+        self.command = command;
+    }
+
+    /// Seconds into the episode.
+    pub fn episode_time_s(&self) -> f32 {
+        self.episode.steps as f32 * self.policy_dt_s()
+    }
+
+    /// Policy step, s.
+    pub fn policy_dt_s(&self) -> f32 {
+        self.config.physics.dt_s * self.config.decimation as f32
+    }
+
+    /// The statistics of the episode in progress.
+    pub fn episode_stats(&self) -> EpisodeStats {
+        self.episode
+    }
+
+    /// The statistics of the last finished episode.
+    pub fn last_episode_stats(&self) -> Option<EpisodeStats> {
+        self.last_episode
+    }
+
+    /// Applies the curriculum's stage (standing share and zero-command steps).
+    pub fn apply_curriculum(&mut self, curriculum: &Curriculum) {
+        self.standing_share = curriculum.standing_share();
+        self.zero_command_steps = curriculum.zero_command_steps();
+    }
+
+    /// The latest tactile map the policy sees (after the signal chain).
+    pub fn tactile_map(&self) -> &TaxelMap {
+        self.chain.output()
+    }
+
+    /// The noise-free per-taxel forces of the last physics step, N.
+    pub fn taxel_forces(&self) -> &TaxelForces {
+        &self.forces
+    }
+
+    /// The contact forces of the last physics step.
+    pub fn contacts(&self) -> &ContactReadout {
+        &self.contacts
+    }
+
+    /// Starts a new episode; `curriculum` gives the command ranges (`None`: the start ranges).
+    pub fn reset(&mut self, curriculum: Option<&Curriculum>) -> Result<()> {
+        let r = self.config.randomization.clone();
+        let rng = &mut self.rng;
+        let x = sym(rng, r.spawn_xy_m);
+        let y = sym(rng, r.spawn_xy_m);
+        let mut q = self.config.action.default_joint_pos;
+        for v in &mut q {
+            *v += sym(rng, r.joint_offset_rad);
+        }
+        let v = [
+            sym(rng, r.spawn_speed_m_s),
+            sym(rng, r.spawn_speed_m_s),
+            0.0,
+        ];
+        let added = uniform(rng, r.base_added_mass_kg);
+        let (ff, fr) = (
+            uniform(rng, r.foot_friction),
+            uniform(rng, r.foot_restitution),
+        );
+        let (bf, br) = (
+            uniform(rng, r.base_friction),
+            uniform(rng, r.base_restitution),
+        );
+        self.world.set_base_added_mass(added)?;
+        self.world.set_foot_material(ff, fr);
+        self.world.set_base_material(bf, br);
+        self.world
+            .place_robot([x, y, r.spawn_z_m], [1.0, 0.0, 0.0, 0.0], &q, v)?;
+        if self.config.task == Task::Transport {
+            let spec = self.sample_object();
+            let o = &self.config.objects;
+            let rng = &mut self.rng;
+            let ox = uniform(rng, o.x_m);
+            let oy = uniform(rng, o.y_m);
+            let yaw = uniform(rng, o.yaw_rad);
+            let gap = uniform(rng, o.drop_m);
+            // Cylinders also spin about their own axis (the authors' pitch U(-pi, pi)).
+            let spin = if o.kind == ObjectKind::Cylinder {
+                rng.random_range(-std::f32::consts::PI..std::f32::consts::PI)
+            } else {
+                0.0
+            };
+            let z = r.spawn_z_m + self.world.spec().skin_top_z_m + gap + spec.shape.rest_height_m();
+            let rot = Rotation::from_rotation_z(yaw) * Rotation::from_rotation_y(spin);
+            if self.object_spec.is_some_and(|s| s.shape == spec.shape) && self.world.has_object() {
+                self.world.place_object([x + ox, y + oy, z], wxyz(rot), v);
+                self.world
+                    .set_object_material(spec.friction, spec.restitution, spec.mass_kg)?;
+            } else {
+                self.world
+                    .set_object(&spec, [x + ox, y + oy, z], wxyz(rot), v)?;
+            }
+            self.object_spec = Some(spec);
+        } else {
+            self.world.remove_object();
+        }
+        self.standing = self.rng.random::<f32>() < self.standing_share;
+        self.resample_command(curriculum);
+        self.next_command_s = self.config.commands.resample_s;
+        let (ri, oi) = (
+            self.config.pushes.robot_interval_s,
+            self.config.pushes.object_interval_s,
+        );
+        self.next_robot_push_s = uniform(&mut self.rng, ri);
+        self.next_object_push_s = uniform(&mut self.rng, oi);
+        self.scaled_action = [0.0; NUM_JOINTS];
+        self.last_action = [0.0; NUM_JOINTS];
+        self.targets = q;
+        self.ddq = [0.0; NUM_JOINTS];
+        self.dq_prev = [0.0; NUM_JOINTS];
+        self.object_touched = false;
+        self.gait.reset();
+        self.episode = EpisodeStats::default();
+        self.chain.reset(self.world.time_s());
+        self.world.contacts_into(&mut self.contacts);
+        let (p, o) = self.frames();
+        self.obs.reset(&p, o.as_ref());
+        Ok(())
+    }
+
+    fn sample_object(&mut self) -> ObjectSpec {
+        let o = self.config.objects.clone();
+        let rng = &mut self.rng;
+        let shape = match o.kind {
+            ObjectKind::Cylinder => ObjectShape::Cylinder {
+                radius_m: uniform(rng, o.radius_m),
+                length_m: uniform(rng, o.length_m),
+            },
+            ObjectKind::Sphere => ObjectShape::Sphere {
+                radius_m: uniform(rng, o.radius_m),
+            },
+            ObjectKind::Box => ObjectShape::Box {
+                size_m: [
+                    uniform(rng, o.length_m).min(0.25),
+                    uniform(rng, o.length_m),
+                    uniform(rng, o.box_height_m),
+                ],
+            },
+        };
+        ObjectSpec {
+            shape,
+            mass_kg: (o.base_mass_kg + uniform(rng, o.added_mass_kg)).max(0.05),
+            friction: uniform(rng, o.friction),
+            restitution: uniform(rng, o.restitution),
+        }
+    }
+
+    fn resample_command(&mut self, curriculum: Option<&Curriculum>) {
+        self.command = if self.standing {
+            [0.0; 3]
+        } else {
+            match curriculum {
+                Some(c) => c.sample(&mut self.rng),
+                None => Curriculum::new(self.config.commands.clone()).sample(&mut self.rng),
+            }
+        };
+    }
+
+    fn effective_command(&self) -> [f32; 3] {
+        if self.episode.steps < self.zero_command_steps {
+            [0.0; 3]
+        } else {
+            self.command
+        }
+    }
+
+    /// Proprioceptive and (if touched) object frames from the current state.
+    fn frames(&self) -> (ProprioFrame, Option<ObjectFrame>) {
+        let s = self.world.robot_state();
+        let rot = quat(s.base_quat_wxyz);
+        let inv = rot.inverse();
+        let ang = inv * Vector::from(s.base_ang_vel_w);
+        let g = inv * Vector::new(0.0, 0.0, -1.0);
+        let mut p = ProprioFrame {
+            command: self.effective_command(),
+            base_ang_vel_in_base: ang.into(),
+            projected_gravity_in_base: g.into(),
+            last_action: self.scaled_action,
+            ..ProprioFrame::default()
+        };
+        for k in 0..NUM_JOINTS {
+            p.joint_pos_rel[k] = s.q[k] - self.config.action.default_joint_pos[k];
+            p.joint_vel[k] = s.dq[k];
+        }
+        let object = if self.config.observations.object_state && self.object_touched {
+            self.world.object_state().map(|o| {
+                let rel = inv * (Vector::from(o.pos_w) - Vector::from(s.base_pos_w));
+                let vel = inv * (Vector::from(o.lin_vel_w) - Vector::from(s.base_lin_vel_w));
+                let q = inv * quat(o.quat_wxyz);
+                let w = inv * (Vector::from(o.ang_vel_w) - Vector::from(s.base_ang_vel_w));
+                ObjectFrame {
+                    pos_in_base: rel.into(),
+                    lin_vel_in_base: vel.into(),
+                    quat_wxyz_in_base: wxyz(q),
+                    ang_vel_in_base: w.into(),
+                }
+            })
+        } else {
+            None
+        };
+        (p, object)
+    }
+
+    /// Width of the actor's input: proprioception plus the object state when enabled.
+    pub fn actor_dim(&self) -> usize {
+        if self.config.observations.object_state {
+            self.obs.teacher_dim()
+        } else {
+            self.obs.proprio_dim()
+        }
+    }
+
+    /// Width of the critic's input (always with the object state in transport).
+    pub fn critic_dim(&self) -> usize {
+        if self.config.task == Task::Transport {
+            self.obs.teacher_dim()
+        } else {
+            self.obs.proprio_dim()
+        }
+    }
+
+    /// Width of the tactile group (2 x rows x cols, 0 when disabled).
+    pub fn tactile_dim(&self) -> usize {
+        if self.config.observations.tactile {
+            2 * self.tactile_model.layout().len()
+        } else {
+            0
+        }
+    }
+
+    /// Writes the actor input (proprioception, then object state if enabled).
+    pub fn write_actor(&self, out: &mut [f32]) -> Result<()> {
+        if self.config.observations.object_state {
+            self.obs.write_teacher(out)
+        } else {
+            self.obs.write_proprio(out)
+        }
+    }
+
+    /// Writes the noise-free critic input.
+    pub fn write_critic(&self, out: &mut [f32]) -> Result<()> {
+        if self.config.task == Task::Transport {
+            self.obs.write_critic(out)
+        } else {
+            let n = self.obs.proprio_dim();
+            let mut full = vec![0.0; self.obs.teacher_dim()];
+            self.obs.write_critic(&mut full)?;
+            if out.len() != n {
+                return Err(EnvError::Size {
+                    what: "critic observation",
+                    expected: n,
+                    got: out.len(),
+                });
+            }
+            out.copy_from_slice(&full[..n]);
+            Ok(())
+        }
+    }
+
+    /// Writes the tactile group: the delayed binary map, twice (the authors' two channels).
+    pub fn write_tactile(&self, out: &mut [f32]) -> Result<()> {
+        self.chain
+            .output()
+            .write_f32(2, out)
+            .map_err(|e| EnvError::Model(format!("tactile: {e}")))
+    }
+
+    /// One policy step: applies `action` (12 raw values) for `decimation` physics steps, then
+    /// evaluates rewards and terminations. Does not reset; see [`TransportEnv::reset`].
+    pub fn step(&mut self, action: &[f32]) -> Result<StepInfo> {
+        let last = self.scaled_action;
+        self.config
+            .action
+            .apply(action, &mut self.scaled_action, &mut self.targets)?;
+        let dt = self.config.physics.dt_s;
+        self.foot_max_force = [0.0; 4];
+        let mut limb_max = vec![0.0f32; self.contacts.limb_force_n.len()];
+        let mut hip_max = 0.0f32;
+        let mut trunk_max = 0.0f32;
+        for _ in 0..self.config.decimation {
+            let dq_before = self.world.robot_state().dq;
+            self.world.step(&self.targets)?;
+            self.world.contacts_into(&mut self.contacts);
+            let s = self.world.robot_state();
+            for ((a, now), before) in self.ddq.iter_mut().zip(&s.dq).zip(&dq_before) {
+                *a = (now - before) / dt;
+            }
+            for f in 0..4 {
+                self.foot_max_force[f] = self.foot_max_force[f].max(self.contacts.foot_force_n[f]);
+            }
+            limb_max.resize(self.contacts.limb_force_n.len(), 0.0);
+            for (m, f) in limb_max.iter_mut().zip(&self.contacts.limb_force_n) {
+                *m = m.max(*f);
+            }
+            hip_max = hip_max.max(self.contacts.hip_max_force_n);
+            trunk_max = trunk_max.max(self.contacts.trunk_force_n);
+            if self.contacts.object_on_robot {
+                self.object_touched = true;
+            }
+            if self.config.observations.tactile {
+                self.skin_points.clear();
+                self.skin_points
+                    .extend(
+                        self.contacts
+                            .skin_contacts
+                            .iter()
+                            .map(|(p, f)| ContactPoint {
+                                x_in_base_m: f64::from(p[0]),
+                                y_in_base_m: f64::from(p[1]),
+                                normal_force_n: f64::from(*f),
+                            }),
+                    );
+                self.tactile_model
+                    .forces_from_contacts(&self.skin_points, &mut self.forces)
+                    .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;
+                self.chain
+                    .step(self.world.time_s(), &self.forces)
+                    .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;
+            }
+        }
+        if !self.world.is_finite() {
+            return Err(EnvError::Model(
+                "the simulation produced a non-finite state".into(),
+            ));
+        }
+        self.episode.steps += 1;
+        let t = self.episode_time_s();
+        // Commands and pushes on their own clocks.
+        if t >= self.next_command_s {
+            self.resample_command(None);
+            self.next_command_s += self.config.commands.resample_s;
+        }
+        if t >= self.next_robot_push_s {
+            let p = self.config.pushes.robot_m_s;
+            let rng = &mut self.rng;
+            let d = [sym(rng, p[0]), sym(rng, p[1]), sym(rng, p[2])];
+            self.world.push_robot(d);
+            self.next_robot_push_s += uniform(&mut self.rng, self.config.pushes.robot_interval_s);
+        }
+        if t >= self.next_object_push_s && self.world.has_object() {
+            let (l, a) = (
+                self.config.pushes.object_m_s,
+                self.config.pushes.object_rad_s,
+            );
+            let rng = &mut self.rng;
+            let lin = [sym(rng, l[0]), sym(rng, l[1]), sym(rng, l[2])];
+            let ang = [sym(rng, a[0]), sym(rng, a[1]), sym(rng, a[2])];
+            self.world.push_object(lin, ang);
+            self.next_object_push_s += uniform(&mut self.rng, self.config.pushes.object_interval_s);
+        }
+        let info = self.evaluate(&last, &limb_max, hip_max, trunk_max);
+        let (p, o) = self.frames();
+        self.obs.push(&p, o.as_ref());
+        self.last_action = last;
+        if info.terminated || info.truncated {
+            self.last_episode = Some(self.episode);
+        }
+        Ok(info)
+    }
+
+    fn evaluate(
+        &mut self,
+        last: &[f32; NUM_JOINTS],
+        limb_max: &[f32],
+        hip_max: f32,
+        trunk_max: f32,
+    ) -> StepInfo {
+        let c = &self.config;
+        let s = self.world.robot_state();
+        let rot = quat(s.base_quat_wxyz);
+        let inv = rot.inverse();
+        let v_b = inv * Vector::from(s.base_lin_vel_w);
+        let w_b = inv * Vector::from(s.base_ang_vel_w);
+        let g_b = inv * Vector::new(0.0, 0.0, -1.0);
+        let cmd = self.effective_command();
+        let zero = cmd.iter().all(|v| v.abs() < 1e-6);
+        let sigma = c.commands.tracking_sigma;
+        let feet = self.world.feet();
+        let foot_speed: [f32; 4] = feet.map(|(_, v)| (v[0] * v[0] + v[1] * v[1]).sqrt());
+        let foot_z: [f32; 4] = feet.map(|(p, _)| p[2]);
+        let planar_speed = (v_b.x * v_b.x + v_b.y * v_b.y).sqrt();
+        let contacts_now: [bool; 4] =
+            std::array::from_fn(|f| self.foot_max_force[f] > c.foot_contact_n);
+        let dt_policy = self.policy_dt_s();
+        self.gait.advance(contacts_now, f64::from(dt_policy));
+        // Object quantities.
+        let object = self.world.object_state();
+        let (mut obj_terms, mut object_xy_yaw) = ([0.0f32; 6], None);
+        let mut object_below = false;
+        let mut object_rolled = false;
+        if let Some(o) = object {
+            let rel_w = Vector::from(o.pos_w) - Vector::from(s.base_pos_w);
+            let rel = inv * rel_w;
+            let vel = inv * (Vector::from(o.lin_vel_w) - Vector::from(s.base_lin_vel_w));
+            let wrel = inv * (Vector::from(o.ang_vel_w) - Vector::from(s.base_ang_vel_w));
+            let q_rel = inv * quat(o.quat_wxyz);
+            // Gravity seen in the object's frame: its y component is the cylinder axis' tilt.
+            let g_o = quat(o.quat_wxyz).inverse() * Vector::new(0.0, 0.0, -1.0);
+            let axis_w = quat(o.quat_wxyz) * Vector::Y;
+            let yaw_rel = {
+                let a = q_rel * Vector::Y;
+                -a.x.atan2(a.y)
+            };
+            obj_terms = [
+                rewards::object_xy_position((rel_w.x * rel_w.x + rel_w.y * rel_w.y).sqrt(), zero),
+                vel.z * vel.z,
+                g_o.y * g_o.y,
+                wrel.x * wrel.x,
+                rewards::object_yaw_alignment(yaw_rel, zero),
+                rewards::object_dangerous_state(
+                    rel.into(),
+                    (vel.x * vel.x + vel.y * vel.y).sqrt(),
+                    &c.danger,
+                ),
+            ];
+            let yaw = rot.to_euler(rapier3d::glamx::EulerRot::ZYX).0;
+            let (sy, cy) = yaw.sin_cos();
+            object_xy_yaw = Some([
+                f64::from(cy * rel_w.x + sy * rel_w.y),
+                f64::from(-sy * rel_w.x + cy * rel_w.y),
+            ]);
+            object_below = o.pos_w[2] < s.base_pos_w[2];
+            object_rolled = matches!(
+                self.object_spec.map(|s| s.shape),
+                Some(ObjectShape::Cylinder { .. })
+            ) && axis_w.z.abs().clamp(0.0, 1.0).asin()
+                > c.terminations.object_roll_rad;
+        }
+        let task = TaskState {
+            lin_vel_error_xy_m_s: f64::from(
+                ((cmd[0] - v_b.x).powi(2) + (cmd[1] - v_b.y).powi(2)).sqrt(),
+            ),
+            ang_vel_error_z_rad_s: f64::from((cmd[2] - w_b.z).abs()),
+            object_xy_in_yaw_frame_m: object_xy_yaw,
+        };
+        let gait = self
+            .gait_reward
+            .evaluate(&mut self.gait, cmd.map(f64::from), &task)
+            .gait as f32;
+        // Terminations.
+        let tilt = (-g_b.z).clamp(-1.0, 1.0).acos();
+        let mut terminated = tilt > c.terminations.max_tilt_rad
+            || s.base_pos_w[2] < c.terminations.min_base_height_m
+            || hip_max > c.terminations.hip_force_n;
+        match c.task {
+            Task::LocomotionOnly => terminated |= trunk_max > c.terminations.trunk_force_n,
+            Task::Transport => terminated |= object_below || object_rolled,
+        }
+        let truncated = !terminated && self.episode_time_s() >= c.episode_length_s - 1e-6;
+        let ranges = self.world.joint_ranges();
+        let raw = [
+            if terminated { 0.0 } else { 1.0 },
+            rewards::track_lin_vel_xy([cmd[0], cmd[1]], [v_b.x, v_b.y], sigma),
+            rewards::track_ang_vel_z(cmd[2], w_b.z, sigma),
+            rewards::foot_slip(self.foot_max_force, foot_speed, 0.5),
+            rewards::foot_dragging(foot_z, foot_speed, 0.03, 0.1),
+            gait,
+            rewards::base_height(s.base_pos_w[2], c.base_height_target_m),
+            rewards::base_z_velocity(s.base_lin_vel_w[2]),
+            rewards::base_roll_pitch_angle(g_b.into()),
+            rewards::base_roll_pitch_velocity(w_b.into()),
+            rewards::joint_position_limit(&s.q, &ranges, 0.95),
+            rewards::joint_position(
+                &s.q,
+                &c.action.default_joint_pos,
+                zero,
+                planar_speed,
+                5.0,
+                0.3,
+            ),
+            rewards::l2(self.ddq),
+            rewards::l2(s.dq),
+            rewards::l2(s.tau),
+            rewards::action_rate(&self.scaled_action, last),
+            rewards::body_collisions(limb_max, 0.1),
+            obj_terms[0],
+            obj_terms[1],
+            obj_terms[2],
+            obj_terms[3],
+            obj_terms[4],
+            obj_terms[5],
+        ];
+        let named = c.rewards.named();
+        let mut terms = [0.0f32; NUM_REWARD_TERMS];
+        for i in 0..NUM_REWARD_TERMS {
+            let v = named[i].1 * raw[i] * dt_policy;
+            terms[i] = if v.is_finite() { v } else { 0.0 };
+        }
+        self.episode.lin_tracking_sum += terms[1];
+        self.episode.ang_tracking_sum += terms[2];
+        StepInfo {
+            reward: terms.iter().sum(),
+            terms,
+            terminated,
+            truncated,
+        }
+    }
+
+    /// Copies the environment: world, histories, random state and all.
+    pub fn duplicate(&self) -> Self {
+        Self {
+            config: self.config.clone(),
+            world: self.world.clone(),
+            rng: self.rng.clone(),
+            obs: self.obs.clone(),
+            gait_reward: self.gait_reward.clone(),
+            gait: self.gait.clone(),
+            tactile_model: self.tactile_model.clone(),
+            chain: self.chain.clone(),
+            forces: self.forces.clone(),
+            contacts: self.contacts.clone(),
+            skin_points: self.skin_points.clone(),
+            command: self.command,
+            scaled_action: self.scaled_action,
+            last_action: self.last_action,
+            targets: self.targets,
+            dq_prev: self.dq_prev,
+            ddq: self.ddq,
+            foot_max_force: self.foot_max_force,
+            object_touched: self.object_touched,
+            object_spec: self.object_spec,
+            episode: self.episode,
+            last_episode: self.last_episode,
+            next_command_s: self.next_command_s,
+            next_robot_push_s: self.next_robot_push_s,
+            next_object_push_s: self.next_object_push_s,
+            standing: self.standing,
+            zero_command_steps: self.zero_command_steps,
+            standing_share: self.standing_share,
+        }
+    }
+}

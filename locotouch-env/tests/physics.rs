@@ -1,0 +1,268 @@
+//! Physics checks of the Go1 world (issue 4): standing, weight, resting objects, limits,
+//! robustness, snapshots, determinism.
+#![allow(clippy::unwrap_used, clippy::needless_range_loop)]
+
+use locotouch_env::world::{ObjectShape, ObjectSpec, PhysicsConfig, World};
+use locotouch_env::{BatchEnv, EnvConfig, TransportEnv, default_joint_pos};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn tilt_rad(q: [f32; 4]) -> f32 {
+    // Angle between the base z axis and world z: cos = 1 - 2 (x^2 + y^2).
+    (1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+        .clamp(-1.0, 1.0)
+        .acos()
+}
+
+#[test]
+fn robot_holds_its_default_pose_for_10_s_without_falling_or_drifting() {
+    let mut w = World::go1(PhysicsConfig::default()).unwrap();
+    let t = default_joint_pos();
+    let mut at_2s = [0.0f32; 3];
+    for i in 0..2000 {
+        w.step(&t).unwrap();
+        if i == 399 {
+            at_2s = w.robot_state().base_pos_w;
+        }
+    }
+    let s = w.robot_state();
+    assert!(w.is_finite());
+    assert!(s.base_pos_w[2] > 0.18, "base sank to {}", s.base_pos_w[2]);
+    assert!(
+        tilt_rad(s.base_quat_wxyz) < 0.3,
+        "tilted {}",
+        tilt_rad(s.base_quat_wxyz)
+    );
+    let drift =
+        ((s.base_pos_w[0] - at_2s[0]).powi(2) + (s.base_pos_w[1] - at_2s[1]).powi(2)).sqrt();
+    assert!(drift < 0.005, "drifted {drift} m between 2 s and 10 s");
+    for k in 0..12 {
+        assert!(
+            (s.q[k] - t[k]).abs() < 0.45,
+            "joint {k} at {} for target {}",
+            s.q[k],
+            t[k]
+        );
+        assert!(
+            s.dq[k].abs() < 0.05,
+            "joint {k} still moving at {}",
+            s.dq[k]
+        );
+    }
+    assert!(
+        w.max_joint_gap_m() < 0.002,
+        "joint gap {} m",
+        w.max_joint_gap_m()
+    );
+}
+
+#[test]
+fn contact_forces_at_rest_sum_to_the_weight_within_2_percent() {
+    let mut w = World::go1(PhysicsConfig::default()).unwrap();
+    let t = default_joint_pos();
+    for _ in 0..600 {
+        w.step(&t).unwrap();
+    }
+    let weight = w.robot_mass_kg() * 9.81;
+    let ground = w.ground_force_z_n();
+    assert!(
+        (ground - weight).abs() < 0.02 * weight,
+        "ground {ground} N vs weight {weight} N"
+    );
+    // The explicit PD law is exactly the one asked for (before saturation).
+    let s = w.robot_state();
+    w.step(&t).unwrap();
+    let tau = w.robot_state().tau;
+    for k in 0..12 {
+        let want = 25.0 * (t[k] - s.q[k]) - 0.5 * s.dq[k];
+        assert!(
+            (tau[k] - want).abs() < 1e-3,
+            "joint {k}: {} vs {want}",
+            tau[k]
+        );
+    }
+}
+
+#[test]
+fn a_box_resting_on_the_back_stays_put() {
+    let mut w = World::go1(PhysicsConfig::default()).unwrap();
+    let t = default_joint_pos();
+    for _ in 0..400 {
+        w.step(&t).unwrap();
+    }
+    // Level the robot's back by placing the box in the base frame on the skin.
+    let s = w.robot_state();
+    let spec = ObjectSpec {
+        shape: ObjectShape::Box {
+            size_m: [0.1, 0.1, 0.04],
+        },
+        mass_kg: 0.5,
+        friction: 0.8,
+        restitution: 0.0,
+    };
+    let p = s.base_pos_w;
+    // Box centre 0.093 + 0.02 above the base origin along the base z axis.
+    let q = s.base_quat_wxyz;
+    let (x, y, z, wq) = (q[1], q[2], q[3], q[0]);
+    let up = [
+        2.0 * (x * z + wq * y),
+        2.0 * (y * z - wq * x),
+        1.0 - 2.0 * (x * x + y * y),
+    ];
+    let h = 0.093 + 0.0201;
+    w.set_object(
+        &spec,
+        [p[0] + h * up[0], p[1] + h * up[1], p[2] + h * up[2]],
+        q,
+        [0.0; 3],
+    )
+    .unwrap();
+    for _ in 0..100 {
+        w.step(&t).unwrap();
+    }
+    let rel = |w: &World| {
+        let o = w.object_state().unwrap().pos_w;
+        let b = w.robot_state().base_pos_w;
+        [o[0] - b[0], o[1] - b[1], o[2] - b[2]]
+    };
+    let before = rel(&w);
+    for _ in 0..600 {
+        w.step(&t).unwrap();
+    }
+    let after = rel(&w);
+    let moved = ((after[0] - before[0]).powi(2)
+        + (after[1] - before[1]).powi(2)
+        + (after[2] - before[2]).powi(2))
+    .sqrt();
+    assert!(moved < 0.003, "the box moved {moved} m on the back in 3 s");
+}
+
+#[test]
+fn joint_and_torque_limits_hold_and_no_nan_after_1e5_random_action_steps() {
+    let mut env = TransportEnv::new(EnvConfig::default(), 3).unwrap();
+    let limits = env.world().torque_limits();
+    let ranges = env.world().joint_ranges();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut worst_range = 0.0f32;
+    let policy_steps = 100_000 / 4;
+    for _ in 0..policy_steps {
+        let a: Vec<f32> = (0..12).map(|_| rng.random_range(-4.0..4.0)).collect();
+        let info = env.step(&a).unwrap();
+        assert!(info.reward.is_finite());
+        let s = env.world().robot_state();
+        for k in 0..12 {
+            assert!(
+                s.tau[k].abs() <= limits[k] + 1e-4,
+                "torque {} over {}",
+                s.tau[k],
+                limits[k]
+            );
+            let (lo, hi) = ranges[k];
+            worst_range = worst_range.max(lo - s.q[k]).max(s.q[k] - hi);
+        }
+        if info.terminated || info.truncated {
+            env.reset(None).unwrap();
+        }
+    }
+    assert!(env.world().is_finite());
+    // Limits are constraints solved with the rest: under these extreme actions (targets up to 1 rad
+    // past the range, falls and impacts) the worst overshoot measured is 0.14 rad.
+    assert!(
+        worst_range < 0.2,
+        "a joint left its range by {worst_range} rad"
+    );
+}
+
+#[test]
+fn snapshot_and_restore_replay_identically() {
+    let mut w = World::go1(PhysicsConfig::default()).unwrap();
+    let spec = ObjectSpec::default();
+    w.set_object(
+        &spec,
+        [0.0, 0.0, 0.28 + 0.093 + 0.052],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0; 3],
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let targets: Vec<[f32; 12]> = (0..300)
+        .map(|_| std::array::from_fn(|k| default_joint_pos()[k] + rng.random_range(-0.2..0.2)))
+        .collect();
+    for t in &targets[..100] {
+        w.step(t).unwrap();
+    }
+    let snap = w.snapshot();
+    let run = |w: &mut World| {
+        let mut out = Vec::new();
+        for t in &targets[100..] {
+            w.step(t).unwrap();
+            let s = w.robot_state();
+            out.push((s.base_pos_w, s.q, w.object_state().unwrap().pos_w));
+        }
+        out
+    };
+    let first = run(&mut w);
+    w.restore(&snap);
+    let second = run(&mut w);
+    assert_eq!(first, second);
+}
+
+#[test]
+fn batched_steps_are_bit_identical_whatever_the_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let cfg = EnvConfig {
+                episode_length_s: 0.5,
+                ..EnvConfig::default()
+            };
+            let mut b = BatchEnv::new(cfg, 4, 11).unwrap();
+            let mut out = b.new_step();
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let mut log = Vec::new();
+            for _ in 0..40 {
+                let a: Vec<f32> = (0..4 * 12).map(|_| rng.random_range(-1.0..1.0)).collect();
+                b.step(&a, &mut out).unwrap();
+                log.push((
+                    out.reward.clone(),
+                    out.actor.clone(),
+                    out.tactile.clone(),
+                    out.terminated.clone(),
+                    out.truncated.clone(),
+                ));
+            }
+            log
+        })
+    };
+    let one = run(1);
+    let two = run(2);
+    assert!(
+        one.iter().any(|s| s.4.iter().any(|t| *t)),
+        "no episode reached its time limit"
+    );
+    assert_eq!(one, two);
+}
+
+#[test]
+fn a_cylinder_on_the_back_presses_the_skin_with_its_weight() {
+    let mut env = TransportEnv::new(EnvConfig::default(), 21).unwrap();
+    // The object lands within 0.1 s; a passive robot loses it after about a second.
+    for _ in 0..12 {
+        let info = env.step(&[0.0; 12]).unwrap();
+        assert!(!info.terminated);
+    }
+    let mass = env.world().object_mass_kg();
+    let skin: f32 = env.contacts().skin_contacts.iter().map(|c| c.1).sum();
+    assert!(
+        skin > 0.5 * mass * 9.81 && skin < 1.5 * mass * 9.81,
+        "skin carries {skin} N of {} N",
+        mass * 9.81
+    );
+    assert!(
+        env.tactile_map().count_active() > 0,
+        "no taxel reads contact"
+    );
+}
