@@ -17,7 +17,10 @@ use crate::commands::{CommandConfig, Curriculum};
 use crate::error::{EnvError, Result};
 use crate::observation::{ObjectFrame, ObservationBuilder, ObservationConfig, ProprioFrame};
 use crate::rewards::{self, DangerLimits, RewardWeights};
-use crate::world::{ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World};
+use crate::world::{
+    ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, RobotState, World, rotation_from_wxyz,
+    wxyz,
+};
 
 /// Number of logged reward terms (the rows of [`RewardWeights::named`]).
 pub const NUM_REWARD_TERMS: usize = 23;
@@ -324,7 +327,9 @@ pub struct EpisodeStats {
     pub ang_tracking_sum: f32,
 }
 
-/// One robot in its world with the task around it.
+/// One robot in its world with the task around it. `clone()` copies everything: world,
+/// histories and random state.
+#[derive(Clone)]
 pub struct TransportEnv {
     config: EnvConfig,
     world: World,
@@ -339,9 +344,7 @@ pub struct TransportEnv {
     skin_points: Vec<ContactPoint>,
     command: [f32; 3],
     scaled_action: [f32; NUM_JOINTS],
-    last_action: [f32; NUM_JOINTS],
     targets: [f32; NUM_JOINTS],
-    dq_prev: [f32; NUM_JOINTS],
     ddq: [f32; NUM_JOINTS],
     foot_max_force: [f32; 4],
     object_touched: bool,
@@ -370,14 +373,6 @@ fn sym(rng: &mut ChaCha8Rng, half: f32) -> f32 {
     } else {
         0.0
     }
-}
-
-fn quat(q: [f32; 4]) -> Rotation {
-    Rotation::from_xyzw(q[1], q[2], q[3], q[0]).normalize()
-}
-
-fn wxyz(r: Rotation) -> [f32; 4] {
-    [r.w, r.x, r.y, r.z]
 }
 
 impl TransportEnv {
@@ -433,9 +428,7 @@ impl TransportEnv {
             skin_points: Vec::new(),
             command: [0.0; 3],
             scaled_action: [0.0; NUM_JOINTS],
-            last_action: [0.0; NUM_JOINTS],
             targets: [0.0; NUM_JOINTS],
-            dq_prev: [0.0; NUM_JOINTS],
             ddq: [0.0; NUM_JOINTS],
             foot_max_force: [0.0; 4],
             object_touched: false,
@@ -584,16 +577,14 @@ impl TransportEnv {
         self.next_robot_push_s = uniform(&mut self.rng, ri);
         self.next_object_push_s = uniform(&mut self.rng, oi);
         self.scaled_action = [0.0; NUM_JOINTS];
-        self.last_action = [0.0; NUM_JOINTS];
         self.targets = q;
         self.ddq = [0.0; NUM_JOINTS];
-        self.dq_prev = [0.0; NUM_JOINTS];
         self.object_touched = false;
         self.gait.reset();
         self.episode = EpisodeStats::default();
         self.chain.reset(self.world.time_s());
         self.world.contacts_into(&mut self.contacts);
-        let (p, o) = self.frames();
+        let (p, o) = self.frames(&self.world.robot_state());
         self.obs.reset(&p, o.as_ref());
         Ok(())
     }
@@ -645,9 +636,8 @@ impl TransportEnv {
     }
 
     /// Proprioceptive and (if touched) object frames from the current state.
-    fn frames(&self) -> (ProprioFrame, Option<ObjectFrame>) {
-        let s = self.world.robot_state();
-        let rot = quat(s.base_quat_wxyz);
+    fn frames(&self, s: &RobotState) -> (ProprioFrame, Option<ObjectFrame>) {
+        let rot = rotation_from_wxyz(s.base_quat_wxyz);
         let inv = rot.inverse();
         let ang = inv * Vector::from(s.base_ang_vel_w);
         let g = inv * Vector::new(0.0, 0.0, -1.0);
@@ -666,7 +656,7 @@ impl TransportEnv {
             self.world.object_state().map(|o| {
                 let rel = inv * (Vector::from(o.pos_w) - Vector::from(s.base_pos_w));
                 let vel = inv * (Vector::from(o.lin_vel_w) - Vector::from(s.base_lin_vel_w));
-                let q = inv * quat(o.quat_wxyz);
+                let q = inv * rotation_from_wxyz(o.quat_wxyz);
                 let w = inv * (Vector::from(o.ang_vel_w) - Vector::from(s.base_ang_vel_w));
                 ObjectFrame {
                     pos_in_base: rel.into(),
@@ -722,18 +712,7 @@ impl TransportEnv {
         if self.config.task == Task::Transport {
             self.obs.write_critic(out)
         } else {
-            let n = self.obs.proprio_dim();
-            let mut full = vec![0.0; self.obs.teacher_dim()];
-            self.obs.write_critic(&mut full)?;
-            if out.len() != n {
-                return Err(EnvError::Size {
-                    what: "critic observation",
-                    expected: n,
-                    got: out.len(),
-                });
-            }
-            out.copy_from_slice(&full[..n]);
-            Ok(())
+            self.obs.write_critic_proprio(out)
         }
     }
 
@@ -757,14 +736,15 @@ impl TransportEnv {
         let mut limb_max = vec![0.0f32; self.contacts.limb_force_n.len()];
         let mut hip_max = 0.0f32;
         let mut trunk_max = 0.0f32;
+        let mut dq_before = self.world.robot_state().dq;
         for _ in 0..self.config.decimation {
-            let dq_before = self.world.robot_state().dq;
             self.world.step(&self.targets)?;
             self.world.contacts_into(&mut self.contacts);
-            let s = self.world.robot_state();
-            for ((a, now), before) in self.ddq.iter_mut().zip(&s.dq).zip(&dq_before) {
+            let dq = self.world.robot_state().dq;
+            for ((a, now), before) in self.ddq.iter_mut().zip(&dq).zip(&dq_before) {
                 *a = (now - before) / dt;
             }
+            dq_before = dq;
             for f in 0..4 {
                 self.foot_max_force[f] = self.foot_max_force[f].max(self.contacts.foot_force_n[f]);
             }
@@ -828,10 +808,11 @@ impl TransportEnv {
             self.world.push_object(lin, ang);
             self.next_object_push_s += uniform(&mut self.rng, self.config.pushes.object_interval_s);
         }
-        let info = self.evaluate(&last, &limb_max, hip_max, trunk_max);
-        let (p, o) = self.frames();
+        // After the pushes: rewards and observations see the pushed velocities.
+        let state = self.world.robot_state();
+        let info = self.evaluate(&state, &last, &limb_max, hip_max, trunk_max);
+        let (p, o) = self.frames(&state);
         self.obs.push(&p, o.as_ref());
-        self.last_action = last;
         if info.terminated || info.truncated {
             self.last_episode = Some(self.episode);
         }
@@ -840,14 +821,14 @@ impl TransportEnv {
 
     fn evaluate(
         &mut self,
+        s: &RobotState,
         last: &[f32; NUM_JOINTS],
         limb_max: &[f32],
         hip_max: f32,
         trunk_max: f32,
     ) -> StepInfo {
         let c = &self.config;
-        let s = self.world.robot_state();
-        let rot = quat(s.base_quat_wxyz);
+        let rot = rotation_from_wxyz(s.base_quat_wxyz);
         let inv = rot.inverse();
         let v_b = inv * Vector::from(s.base_lin_vel_w);
         let w_b = inv * Vector::from(s.base_ang_vel_w);
@@ -873,10 +854,10 @@ impl TransportEnv {
             let rel = inv * rel_w;
             let vel = inv * (Vector::from(o.lin_vel_w) - Vector::from(s.base_lin_vel_w));
             let wrel = inv * (Vector::from(o.ang_vel_w) - Vector::from(s.base_ang_vel_w));
-            let q_rel = inv * quat(o.quat_wxyz);
+            let q_rel = inv * rotation_from_wxyz(o.quat_wxyz);
             // Gravity seen in the object's frame: its y component is the cylinder axis' tilt.
-            let g_o = quat(o.quat_wxyz).inverse() * Vector::new(0.0, 0.0, -1.0);
-            let axis_w = quat(o.quat_wxyz) * Vector::Y;
+            let g_o = rotation_from_wxyz(o.quat_wxyz).inverse() * Vector::new(0.0, 0.0, -1.0);
+            let axis_w = rotation_from_wxyz(o.quat_wxyz) * Vector::Y;
             let yaw_rel = {
                 let a = q_rel * Vector::Y;
                 -a.x.atan2(a.y)
@@ -973,40 +954,6 @@ impl TransportEnv {
             terms,
             terminated,
             truncated,
-        }
-    }
-
-    /// Copies the environment: world, histories, random state and all.
-    pub fn duplicate(&self) -> Self {
-        Self {
-            config: self.config.clone(),
-            world: self.world.clone(),
-            rng: self.rng.clone(),
-            obs: self.obs.clone(),
-            gait_reward: self.gait_reward.clone(),
-            gait: self.gait.clone(),
-            tactile_model: self.tactile_model.clone(),
-            chain: self.chain.clone(),
-            forces: self.forces.clone(),
-            contacts: self.contacts.clone(),
-            skin_points: self.skin_points.clone(),
-            command: self.command,
-            scaled_action: self.scaled_action,
-            last_action: self.last_action,
-            targets: self.targets,
-            dq_prev: self.dq_prev,
-            ddq: self.ddq,
-            foot_max_force: self.foot_max_force,
-            object_touched: self.object_touched,
-            object_spec: self.object_spec,
-            episode: self.episode,
-            last_episode: self.last_episode,
-            next_command_s: self.next_command_s,
-            next_robot_push_s: self.next_robot_push_s,
-            next_object_push_s: self.next_object_push_s,
-            standing: self.standing,
-            zero_command_steps: self.zero_command_steps,
-            standing_share: self.standing_share,
         }
     }
 }

@@ -337,8 +337,15 @@ impl ObservationBuilder {
     pub fn write_critic(&self, out: &mut [f32]) -> Result<()> {
         Self::check("critic observation", self.teacher_dim(), out.len())?;
         let (p, o) = out.split_at_mut(self.proprio_dim());
-        Self::write_term_major(&self.critic_proprio, self.head, &PROPRIO_WIDTHS, p);
+        self.write_critic_proprio(p)?;
         Self::write_term_major(&self.critic_object, self.head, &[OBJECT_FRAME], o);
+        Ok(())
+    }
+
+    /// The noise-free proprioception group (270): the critic input of a task without an object.
+    pub fn write_critic_proprio(&self, out: &mut [f32]) -> Result<()> {
+        Self::check("critic proprioception group", self.proprio_dim(), out.len())?;
+        Self::write_term_major(&self.critic_proprio, self.head, &PROPRIO_WIDTHS, out);
         Ok(())
     }
 }
@@ -420,7 +427,11 @@ mod tests {
         let mut critic = vec![0.0; 348];
         b.write_critic(&mut critic).unwrap();
         assert_eq!(out, critic, "no noise: policy and critic agree");
+        let mut critic_proprio = vec![0.0; 270];
+        b.write_critic_proprio(&mut critic_proprio).unwrap();
+        assert_eq!(&critic_proprio[..], &critic[..270]);
         assert!(b.write_proprio(&mut out[..100]).is_err());
+        assert!(b.write_critic_proprio(&mut out[..100]).is_err());
     }
 
     #[test]

@@ -294,14 +294,10 @@ pub struct World {
     config: PhysicsConfig,
     spec: RobotSpec,
     params: IntegrationParameters,
+    /// Everything a step changes; [`World::snapshot`] is a copy of it.
+    state: Snapshot,
+    /// Rapier's per-step workspace (not part of the state).
     pipeline: PhysicsPipeline,
-    islands: IslandManager,
-    broad_phase: DefaultBroadPhase,
-    narrow_phase: NarrowPhase,
-    bodies: RigidBodySet,
-    colliders: ColliderSet,
-    impulse_joints: ImpulseJointSet,
-    multibody_joints: MultibodyJointSet,
     soft_bodies: SoftBodySet,
     ccd: CCDSolver,
     base: RigidBodyHandle,
@@ -315,8 +311,6 @@ pub struct World {
     collider_role: HashMap<ColliderHandle, Role>,
     object: Option<(RigidBodyHandle, ColliderHandle)>,
     ground: ColliderHandle,
-    tau: [f32; NUM_JOINTS],
-    time_s: f64,
     base_mprops: MassProperties,
 }
 
@@ -375,11 +369,8 @@ impl World {
         let geom_map = robot.geom_name_to_collider.clone();
         let body_map = robot.body_name_to_idx.clone();
         let actuators = robot.actuators.clone();
-        let joint_meta: Vec<_> = robot
-            .joints
-            .iter()
-            .map(|j| (j.name.clone(), j.link1, j.link2))
-            .collect();
+        let joint_links: Vec<(usize, usize)> =
+            robot.joints.iter().map(|j| (j.link1, j.link2)).collect();
         let mut bodies = RigidBodySet::new();
         let mut colliders = ColliderSet::new();
         let mut impulse_joints = ImpulseJointSet::new();
@@ -419,9 +410,9 @@ impl World {
                 .joints
                 .iter()
                 .find(|h| {
-                    joint_meta.get(ji).is_some_and(|(_, l1, l2)| {
-                        Some(h.link1) == handles.bodies[*l1].as_ref().map(|b| b.body)
-                            && Some(h.link2) == handles.bodies[*l2].as_ref().map(|b| b.body)
+                    let body = |l: usize| handles.bodies.get(l)?.as_ref().map(|b| b.body);
+                    joint_links.get(ji).is_some_and(|&(l1, l2)| {
+                        Some(h.link1) == body(l1) && Some(h.link2) == body(l2)
                     })
                 })
                 .ok_or_else(|| model_err(format!("actuator {k}: joint not inserted")))?;
@@ -561,14 +552,18 @@ impl World {
             config,
             spec,
             params,
+            state: Snapshot {
+                islands: IslandManager::new(),
+                broad_phase: DefaultBroadPhase::default(),
+                narrow_phase: NarrowPhase::new(),
+                bodies,
+                colliders,
+                impulse_joints,
+                multibody_joints: MultibodyJointSet::new(),
+                tau: [0.0; NUM_JOINTS],
+                time_s: 0.0,
+            },
             pipeline: PhysicsPipeline::new(),
-            islands: IslandManager::new(),
-            broad_phase: DefaultBroadPhase::default(),
-            narrow_phase: NarrowPhase::new(),
-            bodies,
-            colliders,
-            impulse_joints,
-            multibody_joints: MultibodyJointSet::new(),
             soft_bodies: SoftBodySet::new(),
             ccd: CCDSolver::new(),
             base,
@@ -582,8 +577,6 @@ impl World {
             collider_role,
             object,
             ground,
-            tau: [0.0; NUM_JOINTS],
-            time_s: 0.0,
             base_mprops,
         };
         world.place_robot(
@@ -607,7 +600,7 @@ impl World {
 
     /// Simulated time since construction, s.
     pub fn time_s(&self) -> f64 {
-        self.time_s
+        self.state.time_s
     }
 
     /// Total mass of the robot, kg.
@@ -615,14 +608,14 @@ impl World {
         self.robot_bodies
             .iter()
             .map(|h| {
-                match self.bodies[*h]
+                match self.state.bodies[*h]
                     .mass_properties()
                     .additional_local_mprops
                     .as_deref()
                 {
                     Some(RigidBodyAdditionalMassProps::MassProps(mp)) => mp.mass(),
                     Some(RigidBodyAdditionalMassProps::Mass(m)) => *m,
-                    None => self.bodies[*h].mass(),
+                    None => self.state.bodies[*h].mass(),
                 }
             })
             .sum()
@@ -630,7 +623,8 @@ impl World {
 
     /// Mass of the object, kg (0 without one).
     pub fn object_mass_kg(&self) -> f32 {
-        self.object.map_or(0.0, |(b, _)| self.bodies[b].mass())
+        self.object
+            .map_or(0.0, |(b, _)| self.state.bodies[b].mass())
     }
 
     /// Joint ranges from the model file, rad.
@@ -661,16 +655,10 @@ impl World {
         {
             return Err(cfg_err("robot pose", "must be finite"));
         }
-        let rot = Rotation::from_xyzw(
-            base_quat_wxyz[1],
-            base_quat_wxyz[2],
-            base_quat_wxyz[3],
-            base_quat_wxyz[0],
-        )
-        .normalize();
+        let rot = rotation_from_wxyz(base_quat_wxyz);
         let base_pose = Pose::from_parts(Vector::from(base_pos_w), rot);
         let v = Vector::from(base_lin_vel_w);
-        set_body(&mut self.bodies, self.base, base_pose, v);
+        set_body(&mut self.state.bodies, self.base, base_pose, v);
         // Joints are listed parents first (the loader walks the tree depth first).
         let mut placed: HashMap<RigidBodyHandle, Pose> = HashMap::new();
         placed.insert(self.base, base_pose);
@@ -681,10 +669,10 @@ impl World {
             let hinge = Pose::from_rotation(Rotation::from_rotation_x(q[k]));
             let child_pose = parent_pose * j.frame1 * hinge * j.frame2.inverse();
             placed.insert(j.child, child_pose);
-            set_body(&mut self.bodies, j.child, child_pose, v);
+            set_body(&mut self.state.bodies, j.child, child_pose, v);
         }
         // Bodies rigidly attached but not driven (none in the Go1) keep their relative pose.
-        self.tau = [0.0; NUM_JOINTS];
+        self.state.tau = [0.0; NUM_JOINTS];
         Ok(())
     }
 
@@ -705,15 +693,14 @@ impl World {
             return Err(cfg_err("object friction", "must be finite and >= 0"));
         }
         self.remove_object();
-        let rot =
-            Rotation::from_xyzw(quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]).normalize();
-        let body = self.bodies.insert(
+        let rot = rotation_from_wxyz(quat_wxyz);
+        let body = self.state.bodies.insert(
             RigidBodyBuilder::dynamic()
                 .pose(Pose::from_parts(Vector::from(pos_w), rot))
                 .linvel(Vector::from(lin_vel_w))
                 .can_sleep(false),
         );
-        let collider = self.colliders.insert_with_parent(
+        let collider = self.state.colliders.insert_with_parent(
             shape
                 .collider()
                 .mass(spec.mass_kg)
@@ -727,7 +714,7 @@ impl World {
                     InteractionTestMode::And,
                 )),
             body,
-            &mut self.bodies,
+            &mut self.state.bodies,
         );
         self.object = Some((body, collider));
         Ok(())
@@ -736,10 +723,9 @@ impl World {
     /// Moves the existing object (no-op without one).
     pub fn place_object(&mut self, pos_w: [f32; 3], quat_wxyz: [f32; 4], lin_vel_w: [f32; 3]) {
         if let Some((b, _)) = self.object {
-            let rot = Rotation::from_xyzw(quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0])
-                .normalize();
+            let rot = rotation_from_wxyz(quat_wxyz);
             set_body(
-                &mut self.bodies,
+                &mut self.state.bodies,
                 b,
                 Pose::from_parts(Vector::from(pos_w), rot),
                 Vector::from(lin_vel_w),
@@ -750,12 +736,12 @@ impl World {
     /// Removes the object, if any.
     pub fn remove_object(&mut self) {
         if let Some((b, _)) = self.object.take() {
-            self.bodies.remove(
+            self.state.bodies.remove(
                 b,
-                &mut self.islands,
-                &mut self.colliders,
-                &mut self.impulse_joints,
-                &mut self.multibody_joints,
+                &mut self.state.islands,
+                &mut self.state.colliders,
+                &mut self.state.impulse_joints,
+                &mut self.state.multibody_joints,
                 &mut self.soft_bodies,
                 true,
             );
@@ -776,14 +762,14 @@ impl World {
         // A point mass at the centre of mass: the inertia about it is unchanged.
         let mut mp = self.base_mprops;
         mp.set_mass(m0 + delta_kg, false);
-        self.bodies[self.base].set_additional_mass_properties(mp, true);
+        self.state.bodies[self.base].set_additional_mass_properties(mp, true);
         Ok(())
     }
 
     /// Sets the friction and restitution of the feet.
     pub fn set_foot_material(&mut self, friction: f32, restitution: f32) {
         for f in self.feet {
-            if let Some(c) = self.colliders.get_mut(f) {
+            if let Some(c) = self.state.colliders.get_mut(f) {
                 c.set_friction(friction);
                 c.set_restitution(restitution);
             }
@@ -795,7 +781,7 @@ impl World {
         let mut all = self.base_colliders.clone();
         all.push(self.skin);
         for h in all {
-            if let Some(c) = self.colliders.get_mut(h) {
+            if let Some(c) = self.state.colliders.get_mut(h) {
                 c.set_friction(friction);
                 c.set_restitution(restitution);
             }
@@ -813,7 +799,7 @@ impl World {
             return Err(cfg_err("object mass_kg", "must be finite and > 0"));
         }
         if let Some((_, c)) = self.object
-            && let Some(co) = self.colliders.get_mut(c)
+            && let Some(co) = self.state.colliders.get_mut(c)
         {
             co.set_friction(friction);
             co.set_restitution(restitution);
@@ -826,7 +812,7 @@ impl World {
     pub fn push_robot(&mut self, delta_w: [f32; 3]) {
         let d = Vector::from(delta_w);
         for h in &self.robot_bodies {
-            if let Some(rb) = self.bodies.get_mut(*h) {
+            if let Some(rb) = self.state.bodies.get_mut(*h) {
                 let v = rb.linvel() + d;
                 rb.set_linvel(v, true);
             }
@@ -836,7 +822,7 @@ impl World {
     /// Adds linear (m/s) and angular (rad/s) velocity to the object, world frame.
     pub fn push_object(&mut self, lin_w: [f32; 3], ang_w: [f32; 3]) {
         if let Some((b, _)) = self.object
-            && let Some(rb) = self.bodies.get_mut(b)
+            && let Some(rb) = self.state.bodies.get_mut(b)
         {
             let v = rb.linvel() + Vector::from(lin_w);
             let w = rb.angvel() + Vector::from(ang_w);
@@ -846,8 +832,8 @@ impl World {
     }
 
     fn joint_state(&self, j: &JointInfo) -> (f32, f32, Vector) {
-        let p1 = self.bodies[j.parent].position();
-        let p2 = self.bodies[j.child].position();
+        let p1 = self.state.bodies[j.parent].position();
+        let p2 = self.state.bodies[j.child].position();
         let f1 = *p1 * j.frame1;
         let f2 = *p2 * j.frame2;
         let rel = f1.rotation.inverse() * f2.rotation;
@@ -860,7 +846,8 @@ impl World {
             q
         };
         let axis = f1.rotation * Vector::X;
-        let dq = (self.bodies[j.child].angvel() - self.bodies[j.parent].angvel()).dot(axis);
+        let dq =
+            (self.state.bodies[j.child].angvel() - self.state.bodies[j.parent].angvel()).dot(axis);
         (q, dq, axis)
     }
 
@@ -885,7 +872,7 @@ impl World {
             return Err(cfg_err("joint targets", "must be finite"));
         }
         for h in &self.robot_bodies {
-            if let Some(rb) = self.bodies.get_mut(*h) {
+            if let Some(rb) = self.state.bodies.get_mut(*h) {
                 rb.reset_torques(false);
             }
         }
@@ -893,45 +880,40 @@ impl World {
             let j = self.joints[k];
             let (q, dq, axis) = self.joint_state(&j);
             let tau = self.pd_torque(&j, *target, q, dq);
-            self.tau[k] = tau;
-            self.bodies[j.child].add_torque(axis * tau, true);
-            self.bodies[j.parent].add_torque(-axis * tau, true);
+            self.state.tau[k] = tau;
+            self.state.bodies[j.child].add_torque(axis * tau, true);
+            self.state.bodies[j.parent].add_torque(-axis * tau, true);
         }
         self.pipeline.step(
             Vector::new(0.0, 0.0, -self.config.gravity_m_s2),
             &self.params,
-            &mut self.islands,
-            &mut self.broad_phase,
-            &mut self.narrow_phase,
-            &mut self.bodies,
-            &mut self.colliders,
-            &mut self.impulse_joints,
-            &mut self.multibody_joints,
+            &mut self.state.islands,
+            &mut self.state.broad_phase,
+            &mut self.state.narrow_phase,
+            &mut self.state.bodies,
+            &mut self.state.colliders,
+            &mut self.state.impulse_joints,
+            &mut self.state.multibody_joints,
             &mut self.soft_bodies,
             &mut self.ccd,
             &(),
             &(),
         );
-        self.time_s += f64::from(self.config.dt_s);
+        self.state.time_s += f64::from(self.config.dt_s);
         Ok(())
     }
 
     /// The robot's state now.
     pub fn robot_state(&self) -> RobotState {
-        let rb = &self.bodies[self.base];
+        let rb = &self.state.bodies[self.base];
         let pose = rb.position();
         let origin_vel = rb.velocity_at_point(pose.translation);
         let mut s = RobotState {
             base_pos_w: pose.translation.into(),
-            base_quat_wxyz: [
-                pose.rotation.w,
-                pose.rotation.x,
-                pose.rotation.y,
-                pose.rotation.z,
-            ],
+            base_quat_wxyz: wxyz(pose.rotation),
             base_lin_vel_w: origin_vel.into(),
             base_ang_vel_w: rb.angvel().into(),
-            tau: self.tau,
+            tau: self.state.tau,
             ..RobotState::default()
         };
         for (k, j) in self.joints.iter().enumerate() {
@@ -945,11 +927,11 @@ impl World {
     /// World positions and velocities of the feet's centres: ([x, y, z] m, [vx, vy, vz] m/s).
     pub fn feet(&self) -> [([f32; 3], [f32; 3]); 4] {
         self.feet.map(|f| {
-            let c = &self.colliders[f];
+            let c = &self.state.colliders[f];
             let p = c.position().translation;
             let v = c
                 .parent()
-                .and_then(|b| self.bodies.get(b))
+                .and_then(|b| self.state.bodies.get(b))
                 .map_or(Vector::ZERO, |rb| rb.velocity_at_point(p));
             (p.into(), v.into())
         })
@@ -958,16 +940,11 @@ impl World {
     /// The object's state (`None` without an object).
     pub fn object_state(&self) -> Option<ObjectState> {
         let (b, _) = self.object?;
-        let rb = &self.bodies[b];
+        let rb = &self.state.bodies[b];
         let pose = rb.position();
         Some(ObjectState {
             pos_w: pose.translation.into(),
-            quat_wxyz: [
-                pose.rotation.w,
-                pose.rotation.x,
-                pose.rotation.y,
-                pose.rotation.z,
-            ],
+            quat_wxyz: wxyz(pose.rotation),
             lin_vel_w: rb.linvel().into(),
             ang_vel_w: rb.angvel().into(),
         })
@@ -985,8 +962,8 @@ impl World {
         out.skin_contacts.clear();
         out.object_on_robot = false;
         let object = self.object.map(|(_, c)| c);
-        let base_pose = *self.bodies[self.base].position();
-        for pair in self.narrow_phase.contact_pairs() {
+        let base_pose = *self.state.bodies[self.base].position();
+        for pair in self.state.narrow_phase.contact_pairs() {
             if !pair.has_any_active_contact() {
                 continue;
             }
@@ -1035,7 +1012,7 @@ impl World {
             return;
         };
         let skin_is_1 = pair.collider1 == skin;
-        let skin_pose = *self.colliders[skin].position();
+        let skin_pose = *self.state.colliders[skin].position();
         for m in &rigid.manifolds {
             for p in &m.points {
                 let fz = p.data.impulse * inv_dt;
@@ -1045,7 +1022,7 @@ impl World {
                 let local = if skin_is_1 {
                     skin_pose.transform_point(p.local_p1)
                 } else {
-                    let other = &self.colliders[pair.collider1];
+                    let other = &self.state.colliders[pair.collider1];
                     other.position().transform_point(p.local_p2)
                 };
                 let in_base = base_pose.inverse_transform_point(local);
@@ -1057,7 +1034,8 @@ impl World {
     /// Total vertical force the ground carries (positive up on the bodies it supports), N (from the solver impulses of the last step).
     pub fn ground_force_z_n(&self) -> f32 {
         let inv_dt = 1.0 / self.config.dt_s;
-        self.narrow_phase
+        self.state
+            .narrow_phase
             .contact_pairs_with(self.ground)
             .map(|p| {
                 let f = p.total_impulse() * inv_dt;
@@ -1070,42 +1048,18 @@ impl World {
             .sum()
     }
 
-    /// Lowest point of each limb collider, m (diagnostics).
-    pub fn limb_min_z_m(&self) -> Vec<f32> {
-        self.limbs
-            .iter()
-            .map(|c| self.colliders[*c].compute_aabb().mins.z)
-            .collect()
-    }
-
     /// Copies the physical state.
     pub fn snapshot(&self) -> Snapshot {
-        Snapshot {
-            islands: self.islands.clone(),
-            broad_phase: self.broad_phase.clone(),
-            narrow_phase: self.narrow_phase.clone(),
-            bodies: self.bodies.clone(),
-            colliders: self.colliders.clone(),
-            impulse_joints: self.impulse_joints.clone(),
-            multibody_joints: self.multibody_joints.clone(),
-            tau: self.tau,
-            time_s: self.time_s,
-        }
+        self.state.clone()
     }
 
     /// Restores a state taken from this world with [`World::snapshot`].
     pub fn restore(&mut self, s: &Snapshot) {
-        self.islands = s.islands.clone();
-        self.broad_phase = s.broad_phase.clone();
-        self.narrow_phase = s.narrow_phase.clone();
-        self.bodies = s.bodies.clone();
-        self.colliders = s.colliders.clone();
-        self.impulse_joints = s.impulse_joints.clone();
-        self.multibody_joints = s.multibody_joints.clone();
-        self.tau = s.tau;
-        self.time_s = s.time_s;
+        self.state = s.clone();
         self.pipeline = PhysicsPipeline::new();
-        self.object = self.object.filter(|(b, _)| self.bodies.get(*b).is_some());
+        self.object = self
+            .object
+            .filter(|(b, _)| self.state.bodies.get(*b).is_some());
     }
 
     /// Largest distance between the two anchors of any robot joint, m (0 for an exact joint).
@@ -1113,8 +1067,8 @@ impl World {
         self.joints
             .iter()
             .map(|j| {
-                let a1 = *self.bodies[j.parent].position() * j.frame1;
-                let a2 = *self.bodies[j.child].position() * j.frame2;
+                let a1 = *self.state.bodies[j.parent].position() * j.frame1;
+                let a2 = *self.state.bodies[j.child].position() * j.frame2;
                 (a1.translation - a2.translation).length()
             })
             .fold(0.0, f32::max)
@@ -1122,26 +1076,21 @@ impl World {
 
     /// Whether every body's pose and velocity is finite.
     pub fn is_finite(&self) -> bool {
-        self.bodies.iter().all(|(_, b)| {
+        self.state.bodies.iter().all(|(_, b)| {
             b.position().is_finite() && b.linvel().is_finite() && b.angvel().is_finite()
         })
     }
 }
 
 impl Clone for World {
+    /// A copy with the same state and fresh rapier workspaces.
     fn clone(&self) -> Self {
         Self {
             config: self.config.clone(),
             spec: self.spec.clone(),
             params: self.params,
+            state: self.state.clone(),
             pipeline: PhysicsPipeline::new(),
-            islands: self.islands.clone(),
-            broad_phase: self.broad_phase.clone(),
-            narrow_phase: self.narrow_phase.clone(),
-            bodies: self.bodies.clone(),
-            colliders: self.colliders.clone(),
-            impulse_joints: self.impulse_joints.clone(),
-            multibody_joints: self.multibody_joints.clone(),
             soft_bodies: SoftBodySet::new(),
             ccd: CCDSolver::new(),
             base: self.base,
@@ -1155,11 +1104,19 @@ impl Clone for World {
             collider_role: self.collider_role.clone(),
             object: self.object,
             ground: self.ground,
-            tau: self.tau,
-            time_s: self.time_s,
             base_mprops: self.base_mprops,
         }
     }
+}
+
+/// A rapier rotation from a (w, x, y, z) quaternion, normalised.
+pub(crate) fn rotation_from_wxyz(q: [f32; 4]) -> Rotation {
+    Rotation::from_xyzw(q[1], q[2], q[3], q[0]).normalize()
+}
+
+/// The (w, x, y, z) components of a rapier rotation.
+pub(crate) fn wxyz(r: Rotation) -> [f32; 4] {
+    [r.w, r.x, r.y, r.z]
 }
 
 fn set_body(bodies: &mut RigidBodySet, h: RigidBodyHandle, pose: Pose, v: Vector) {
