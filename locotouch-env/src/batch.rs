@@ -196,7 +196,6 @@ impl BatchEnv {
                     if info.terminated || info.truncated {
                         let s = env.episode_stats();
                         done = Some((s.steps, s.lin_tracking_sum, s.ang_tracking_sum));
-                        env.apply_curriculum(curriculum);
                         env.reset(Some(curriculum))?;
                     }
                     env.write_actor(actor)?;

@@ -354,9 +354,8 @@ pub struct TransportEnv {
     next_command_s: f32,
     next_robot_push_s: f32,
     next_object_push_s: f32,
-    standing: bool,
-    zero_command_steps: u32,
-    standing_share: f32,
+    /// The command ranges, standing share and zero-command steps in force.
+    curriculum: Curriculum,
 }
 
 fn uniform(rng: &mut ChaCha8Rng, r: [f32; 2]) -> f32 {
@@ -413,8 +412,7 @@ impl TransportEnv {
         .map_err(|e| EnvError::Model(format!("signal chain: {e}")))?;
         let forces = tactile_model.zero_forces();
         let mut env = Self {
-            standing_share: config.commands.standing_share[0],
-            zero_command_steps: config.commands.zero_command_steps[0],
+            curriculum: Curriculum::new(config.commands.clone()),
             config,
             world,
             rng,
@@ -438,7 +436,6 @@ impl TransportEnv {
             next_command_s: 0.0,
             next_robot_push_s: 0.0,
             next_object_push_s: 0.0,
-            standing: false,
         };
         env.reset(None)?;
         Ok(env)
@@ -489,10 +486,10 @@ impl TransportEnv {
         self.last_episode
     }
 
-    /// Applies the curriculum's stage (standing share and zero-command steps).
+    /// Adopts the curriculum's stage: command ranges, standing share and zero-command steps,
+    /// used from the next command draw on.
     pub fn apply_curriculum(&mut self, curriculum: &Curriculum) {
-        self.standing_share = curriculum.standing_share();
-        self.zero_command_steps = curriculum.zero_command_steps();
+        self.curriculum.clone_from(curriculum);
     }
 
     /// The latest tactile map the policy sees (after the signal chain).
@@ -510,8 +507,12 @@ impl TransportEnv {
         &self.contacts
     }
 
-    /// Starts a new episode; `curriculum` gives the command ranges (`None`: the start ranges).
+    /// Starts a new episode; `Some(curriculum)` adopts that stage first (as
+    /// [`TransportEnv::apply_curriculum`]), `None` keeps the one in force (at first the start).
     pub fn reset(&mut self, curriculum: Option<&Curriculum>) -> Result<()> {
+        if let Some(c) = curriculum {
+            self.apply_curriculum(c);
+        }
         let r = self.config.randomization.clone();
         let rng = &mut self.rng;
         let x = sym(rng, r.spawn_xy_m);
@@ -567,8 +568,7 @@ impl TransportEnv {
         } else {
             self.world.remove_object();
         }
-        self.standing = self.rng.random::<f32>() < self.standing_share;
-        self.resample_command(curriculum);
+        self.resample_command();
         self.next_command_s = self.config.commands.resample_s;
         let (ri, oi) = (
             self.config.pushes.robot_interval_s,
@@ -616,19 +616,13 @@ impl TransportEnv {
         }
     }
 
-    fn resample_command(&mut self, curriculum: Option<&Curriculum>) {
-        self.command = if self.standing {
-            [0.0; 3]
-        } else {
-            match curriculum {
-                Some(c) => c.sample(&mut self.rng),
-                None => Curriculum::new(self.config.commands.clone()).sample(&mut self.rng),
-            }
-        };
+    /// A new command from the curriculum in force (zero with its standing share).
+    fn resample_command(&mut self) {
+        self.command = self.curriculum.sample(&mut self.rng);
     }
 
     fn effective_command(&self) -> [f32; 3] {
-        if self.episode.steps < self.zero_command_steps {
+        if self.episode.steps < self.curriculum.zero_command_steps() {
             [0.0; 3]
         } else {
             self.command
@@ -787,7 +781,7 @@ impl TransportEnv {
         let t = self.episode_time_s();
         // Commands and pushes on their own clocks.
         if t >= self.next_command_s {
-            self.resample_command(None);
+            self.resample_command();
             self.next_command_s += self.config.commands.resample_s;
         }
         if t >= self.next_robot_push_s {

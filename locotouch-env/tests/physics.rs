@@ -266,3 +266,34 @@ fn a_cylinder_on_the_back_presses_the_skin_with_its_weight() {
         "no taxel reads contact"
     );
 }
+
+#[test]
+fn commands_resampled_mid_episode_come_from_the_curriculum_in_force() {
+    use locotouch_env::commands::{CommandConfig, Curriculum};
+    let commands = CommandConfig {
+        resample_s: 0.02, // a new command every policy step
+        standing_share: [0.0, 0.0],
+        ..CommandConfig::default()
+    };
+    let cfg = EnvConfig {
+        commands: commands.clone(),
+        episode_length_s: 100.0,
+        ..EnvConfig::default()
+    };
+    let start = commands.start_range[0];
+    let mut done = Curriculum::new(commands);
+    done.lin_bins = done.config.bins;
+    done.ang_bins = done.config.bins;
+    let mut env = TransportEnv::new(cfg, 4).unwrap();
+    env.reset(Some(&done)).unwrap();
+    let mut widest = 0.0f32;
+    for _ in 0..100 {
+        env.step(&[0.0; 12]).unwrap();
+        widest = widest.max(env.command()[0].abs());
+        assert!(env.command()[0].abs() <= done.ranges()[0] + 1e-6);
+    }
+    assert!(
+        widest > start,
+        "vx stayed within the start range ({widest} <= {start})"
+    );
+}
