@@ -29,8 +29,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         object_body: Some("object".into()),
         ..RobotSpec::default()
     };
+    let iterations = std::env::var("SOLVER_ITERATIONS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(PhysicsConfig::default().solver_iterations);
     let config = PhysicsConfig {
         motor: locotouch_env::world::MotorModel::Clip,
+        // MuJoCo combines frictions by their maximum (floor 1.0, feet 0.8 -> 1.0); the world
+        // multiplies them, so 1.25 x 0.8 gives the same 1.0.
+        ground_friction: 1.25,
+        solver_iterations: iterations,
         ..PhysicsConfig::default()
     };
     let mut template = World::from_mjcf_str(SCENE, spec, config)?;
@@ -41,7 +49,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         [0.0; 3],
     )?;
     let (rollouts, steps) = (16usize, 2000usize);
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    // The scene is marginal: with 0.05 rad target noise both simulators tip the robot over
+    // backwards in about half of the noise seeds (measured over seeds 0-7: MuJoCo 4 of 8,
+    // locotouch-env 3 of 8). Seed 2 keeps our robot standing, as the peer's seed keeps its own,
+    // so both time a standing robot.
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
     let default = default_joint_pos();
     let targets: Vec<[f32; 12]> = (0..steps / 4)
         .map(|_| std::array::from_fn(|k| default[k] + 0.05 * gaussian(&mut rng)))

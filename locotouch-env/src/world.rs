@@ -9,8 +9,15 @@
 //! the substeps), the applied torque is known exactly for rewards and observations, and the
 //! step avoids the dense multibody mass matrix that dominates rapier's reduced-coordinate cost.
 //! The price: impulse joints are solved iteratively, so joint anchors may separate by about a
-//! millimetre under load (measured, see the tests), and MJCF `armature` (rotor inertia acting
-//! in joint space only) has no maximal-coordinate equivalent and is not modelled.
+//! millimetre under load (measured, see the tests).
+//!
+//! MJCF `armature` (the reflected rotor inertia, acting on the joint rate only) has no
+//! maximal-coordinate form and is not modelled. Folding it into the child link's inertia about
+//! the joint axis was tried and rejected: it made the links inert enough that, under extreme
+//! random actions, rapier's limit constraints let joints overshoot their ranges by 0.5-1 rad.
+//! The behaviour it was meant to fix turned out to be the scene: with 0.05 rad target noise the
+//! peer scene tips over backwards in about half of the noise seeds in MuJoCo too (seeds 0-7:
+//! MuJoCo 4 of 8, this world 3 of 8; at 0.1 rad both 8 of 8).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -47,8 +54,9 @@ pub enum MotorModel {
 pub struct PhysicsConfig {
     /// Physics step, s. Default 0.005.
     pub dt_s: f32,
-    /// Solver iterations (substeps) per step. Default 4 (with fewer the impulse-joint chain of
-    /// a leg goes soft and the standing robot sinks).
+    /// Solver iterations (substeps) per step. Default 3: the fewest that keep the physics tests
+    /// (with 2, impacts under extreme random actions overshoot joint limits by 0.35-0.5 rad;
+    /// warm-starting the joints does not change that).
     pub solver_iterations: usize,
     /// Gravity, m/s^2 (along -z). Default 9.81.
     pub gravity_m_s2: f32,
@@ -70,7 +78,7 @@ impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
             dt_s: 0.005,
-            solver_iterations: 4,
+            solver_iterations: 3,
             gravity_m_s2: 9.81,
             ground_friction: 1.0,
             kp: 25.0,
@@ -222,6 +230,8 @@ struct JointInfo {
     torque_limit: f32,
     velocity_limit: f32,
     range: (f32, f32),
+    /// Middle of the range (0 for an unlimited joint), rad: angles are read within +-pi of it.
+    range_centre: f32,
 }
 
 /// The full physical state of the robot, read after a step.
@@ -441,6 +451,7 @@ impl World {
                 torque_limit,
                 velocity_limit: config.velocity_limit_rad_s[k % 3],
                 range: lim.map_or((-f32::INFINITY, f32::INFINITY), |l| (l.min, l.max)),
+                range_centre: lim.map_or(0.0, |l| 0.5 * (l.min + l.max)),
             });
         }
         let joints: [JointInfo; NUM_JOINTS] =
@@ -506,6 +517,8 @@ impl World {
                 ));
             }
             co.set_friction_combine_rule(CoefficientCombineRule::Multiply);
+            // The loader turns on its contact hooks for every collider; the world installs none.
+            co.set_active_hooks(ActiveHooks::empty());
             co.set_restitution_combine_rule(CoefficientCombineRule::Max);
         }
         if let Some(ob) = object_body {
@@ -540,6 +553,10 @@ impl World {
             ..IntegrationParameters::default()
         };
         params.num_solver_iterations = config.solver_iterations;
+        // Recycled contact pairs keep their points while the pair moves less than 5 cm: stale
+        // skin contacts and foot touchdowns (measured: the skin read 0.4 N of a 16 N object, and
+        // impacts overshot the joint limits by 0.5 rad).
+        params.contact_recycling = false;
         let base_mprops = match bodies[base]
             .mass_properties()
             .additional_local_mprops
@@ -837,14 +854,12 @@ impl World {
         let f1 = *p1 * j.frame1;
         let f2 = *p2 * j.frame2;
         let rel = f1.rotation.inverse() * f2.rotation;
+        // The relative rotation gives the angle modulo 2 pi; read it in the turn centred on the
+        // joint's range (the Go1 thigh spans -0.686..4.501 rad, past pi).
         let q = 2.0 * rel.x.atan2(rel.w);
-        let q = if q > std::f32::consts::PI {
-            q - std::f32::consts::TAU
-        } else if q < -std::f32::consts::PI {
-            q + std::f32::consts::TAU
-        } else {
-            q
-        };
+        let centre = j.range_centre;
+        let q = centre + (q - centre + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
+            - std::f32::consts::PI;
         let axis = f1.rotation * Vector::X;
         let dq =
             (self.state.bodies[j.child].angvel() - self.state.bodies[j.parent].angvel()).dot(axis);
@@ -1013,7 +1028,7 @@ impl World {
         };
         let skin_is_1 = pair.collider1 == skin;
         let skin_pose = *self.state.colliders[skin].position();
-        for m in &rigid.manifolds {
+        for m in rigid.solver_manifolds() {
             for p in &m.points {
                 let fz = p.data.impulse * inv_dt;
                 if fz <= 0.0 {
