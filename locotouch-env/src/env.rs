@@ -5,8 +5,10 @@
 
 use locotouch_gait::{GaitConfig, GaitReward, GaitState, TaskScore, TaskState};
 use locotouch_tactile::{
-    ContactPoint, SignalChain, SignalChainConfig, TactileModel, TaxelForces, TaxelMap, TaxelModel,
+    ContactPoint, ReplayConfig, Replayer, SignalChain, SignalChainConfig, TactileModel,
+    TaxelForces, TaxelMap, TaxelModel,
 };
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d::math::{Rotation, Vector};
@@ -24,6 +26,24 @@ use crate::world::{
 
 /// Number of logged reward terms (the rows of [`RewardWeights::named`]).
 pub const NUM_REWARD_TERMS: usize = 23;
+
+/// How the engine's contact between the object and the skin becomes taxel forces.
+///
+/// A rigid-body engine reports a contact as a few manifold points: a cylinder lying across the
+/// back touches the plate along a line, but its manifold holds the two ends of that line (and a
+/// box face its corners), so spreading those points over the taxel footprints lights two taxels
+/// where the real sensor shows a row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum SkinContact {
+    /// The solver's total normal force on the skin, spread over the object's contact patch by
+    /// locotouch-tactile's Winkler-bed [`Replayer`] at the object's pose: a line for a lying
+    /// cylinder, a face for a box, a disc for a sphere. Falls back to
+    /// [`SkinContact::ManifoldPoints`] when the pose leaves no supported patch.
+    #[default]
+    Patch,
+    /// The manifold points as they are, each spread over its taxel footprint.
+    ManifoldPoints,
+}
 
 /// Which task the world poses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -249,6 +269,8 @@ pub struct EnvConfig {
     pub danger: DangerLimits,
     /// Taxel model for the tactile map. Default [`TaxelModel::Expanded`].
     pub taxel_model: TaxelModel,
+    /// How the engine's skin contact becomes taxel forces. Default [`SkinContact::Patch`].
+    pub skin_contact: SkinContact,
     /// Sensor signal chain (noise, 40 Hz hold, latency).
     pub signal_chain: SignalChainConfig,
     /// Base-height target of the reward, m. Default 0.27.
@@ -276,6 +298,7 @@ impl Default for EnvConfig {
             terminations: Terminations::default(),
             danger: DangerLimits::default(),
             taxel_model: TaxelModel::Expanded,
+            skin_contact: SkinContact::Patch,
             signal_chain: SignalChainConfig::default(),
             base_height_target_m: 0.27,
             foot_contact_n: 1.0,
@@ -338,6 +361,7 @@ pub struct TransportEnv {
     gait_reward: GaitReward,
     gait: GaitState,
     tactile_model: TactileModel,
+    replayer: Replayer,
     chain: SignalChain,
     forces: TaxelForces,
     contacts: ContactReadout,
@@ -356,6 +380,22 @@ pub struct TransportEnv {
     next_object_push_s: f32,
     /// The command ranges, standing share and zero-command steps in force.
     curriculum: Curriculum,
+}
+
+/// The world's object shape in the tactile crate's terms (both put a cylinder's axis on local y).
+fn tactile_shape(shape: ObjectShape) -> locotouch_tactile::ObjectShape {
+    match shape {
+        ObjectShape::Cylinder { radius_m, length_m } => locotouch_tactile::ObjectShape::Cylinder {
+            radius_m: f64::from(radius_m),
+            length_m: f64::from(length_m),
+        },
+        ObjectShape::Box { size_m } => locotouch_tactile::ObjectShape::Box {
+            size_m: size_m.map(f64::from),
+        },
+        ObjectShape::Sphere { radius_m } => locotouch_tactile::ObjectShape::Sphere {
+            radius_m: f64::from(radius_m),
+        },
+    }
 }
 
 fn uniform(rng: &mut ChaCha8Rng, r: [f32; 2]) -> f32 {
@@ -411,7 +451,10 @@ impl TransportEnv {
         )
         .map_err(|e| EnvError::Model(format!("signal chain: {e}")))?;
         let forces = tactile_model.zero_forces();
+        let replayer = Replayer::new(tactile_model.clone(), ReplayConfig::default())
+            .map_err(|e| EnvError::Model(format!("tactile replay: {e}")))?;
         let mut env = Self {
+            replayer,
             curriculum: Curriculum::new(config.commands.clone()),
             config,
             world,
@@ -492,12 +535,65 @@ impl TransportEnv {
         self.curriculum.clone_from(curriculum);
     }
 
+    /// Taxel forces of the skin contact now, from the last physics step.
+    fn update_taxel_forces(&mut self) -> Result<()> {
+        let load_n: f32 = self.contacts.skin_contacts.iter().map(|c| c.1).sum();
+        if self.config.skin_contact == SkinContact::Patch
+            && load_n > 0.0
+            && let (Some(spec), Some(pose)) = (self.object_spec, self.object_in_base())
+        {
+            let shape = tactile_shape(spec.shape);
+            let g = self.replayer.config().gravity_m_s2;
+            match self
+                .replayer
+                .replay(&shape, &pose, f64::from(load_n) / g, &mut self.forces)
+            {
+                Ok(_) => return Ok(()),
+                Err(locotouch_tactile::TactileError::NoSupport) => {}
+                Err(e) => return Err(EnvError::Model(format!("tactile replay: {e}"))),
+            }
+        }
+        self.skin_points.clear();
+        self.skin_points.extend(
+            self.contacts
+                .skin_contacts
+                .iter()
+                .map(|(p, f)| ContactPoint {
+                    x_in_base_m: f64::from(p[0]),
+                    y_in_base_m: f64::from(p[1]),
+                    normal_force_n: f64::from(*f),
+                }),
+        );
+        self.tactile_model
+            .forces_from_contacts(&self.skin_points, &mut self.forces)
+            .map_err(|e| EnvError::Model(format!("tactile: {e}")))
+    }
+
+    /// The object's pose in the robot's base frame, if there is an object.
+    pub fn object_in_base(&self) -> Option<Isometry3<f64>> {
+        let o = self.world.object_state()?;
+        let r = self.world.robot_state();
+        let base_rot = rotation_from_wxyz(r.base_quat_wxyz);
+        let d = Vector::from(o.pos_w) - Vector::from(r.base_pos_w);
+        let p = base_rot.inverse() * d;
+        let q = wxyz(base_rot.inverse() * rotation_from_wxyz(o.quat_wxyz));
+        Some(Isometry3::from_parts(
+            Translation3::new(f64::from(p.x), f64::from(p.y), f64::from(p.z)),
+            UnitQuaternion::from_quaternion(Quaternion::new(
+                f64::from(q[0]),
+                f64::from(q[1]),
+                f64::from(q[2]),
+                f64::from(q[3]),
+            )),
+        ))
+    }
+
     /// The latest tactile map the policy sees (after the signal chain).
     pub fn tactile_map(&self) -> &TaxelMap {
         self.chain.output()
     }
 
-    /// The noise-free per-taxel forces of the last physics step, N.
+    /// The noise-free per-taxel forces of the latest sensor reading (40 Hz), N.
     pub fn taxel_forces(&self) -> &TaxelForces {
         &self.forces
     }
@@ -752,21 +848,9 @@ impl TransportEnv {
                 self.object_touched = true;
             }
             if self.config.observations.tactile {
-                self.skin_points.clear();
-                self.skin_points
-                    .extend(
-                        self.contacts
-                            .skin_contacts
-                            .iter()
-                            .map(|(p, f)| ContactPoint {
-                                x_in_base_m: f64::from(p[0]),
-                                y_in_base_m: f64::from(p[1]),
-                                normal_force_n: f64::from(*f),
-                            }),
-                    );
-                self.tactile_model
-                    .forces_from_contacts(&self.skin_points, &mut self.forces)
-                    .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;
+                if self.chain.reading_due(self.world.time_s()) {
+                    self.update_taxel_forces()?;
+                }
                 self.chain
                     .step(self.world.time_s(), &self.forces)
                     .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;

@@ -63,7 +63,9 @@ pub use action::{ActionMap, Joint, NUM_JOINTS, default_joint_pos, joint_index, s
 #[cfg(feature = "sim")]
 pub use batch::{BatchEnv, BatchStep};
 #[cfg(feature = "sim")]
-pub use env::{EnvConfig, StepInfo, Task, TransportEnv};
+pub use env::{
+    EnvConfig, ObjectDistribution, ObjectKind, SkinContact, StepInfo, Task, TransportEnv,
+};
 pub use error::{EnvError, Result};
 pub use observation::{
     OBJECT_FRAME, ObjectFrame, ObservationBuilder, ObservationConfig, PROPRIO_FRAME, PROPRIO_TERMS,

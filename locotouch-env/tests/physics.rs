@@ -267,6 +267,55 @@ fn a_cylinder_on_the_back_presses_the_skin_with_its_weight() {
     );
 }
 
+/// Taxels pressed above `threshold_n` per sensor row (noise-free forces).
+fn pressed_per_row(env: &TransportEnv, threshold_n: f64) -> Vec<usize> {
+    let f = env.taxel_forces().force_n();
+    f.chunks(13)
+        .map(|row| row.iter().filter(|x| **x > threshold_n).count())
+        .collect()
+}
+
+#[test]
+fn a_cylinder_across_the_back_presses_a_row_of_taxels_along_its_length() {
+    use locotouch_env::{ObjectDistribution, SkinContact};
+    let objects = ObjectDistribution {
+        radius_m: [0.05, 0.05],
+        length_m: [0.3, 0.3],
+        x_m: [0.0, 0.0],
+        y_m: [0.0, 0.0],
+        yaw_rad: [0.0, 0.0],
+        ..ObjectDistribution::default()
+    };
+    let run = |skin_contact| {
+        let config = EnvConfig {
+            objects: objects.clone(),
+            skin_contact,
+            ..EnvConfig::default()
+        };
+        let mut env = TransportEnv::new(config, 21).unwrap();
+        for _ in 0..8 {
+            env.step(&[0.0; 12]).unwrap();
+        }
+        pressed_per_row(&env, 0.05)
+    };
+    // A 0.3 m cylinder lying across the 0.174 m wide skin touches it along the whole width:
+    // all 13 columns of one or two rows.
+    let patch = run(SkinContact::Patch);
+    let widest = patch.iter().copied().max().unwrap_or(0);
+    assert!(widest >= 12, "pressed taxels per row: {patch:?}");
+    assert!(
+        patch.iter().filter(|n| **n > 0).count() <= 3,
+        "a line contact spread over too many rows: {patch:?}"
+    );
+    // The engine's manifold alone holds the ends of that line.
+    let points = run(SkinContact::ManifoldPoints);
+    let widest_points = points.iter().copied().max().unwrap_or(0);
+    assert!(
+        widest_points < widest,
+        "manifold points {points:?} vs patch {patch:?}"
+    );
+}
+
 #[test]
 fn commands_resampled_mid_episode_come_from_the_curriculum_in_force() {
     use locotouch_env::commands::{CommandConfig, Curriculum};

@@ -177,6 +177,13 @@ impl SignalChain {
         &self.config
     }
 
+    /// Whether [`SignalChain::step`] at `time_s` takes a reading (so the caller computes the
+    /// taxel forces only when they are read: 40 Hz, not at every physics step).
+    pub fn reading_due(&self, time_s: f64) -> bool {
+        const EPS: f64 = 1e-9;
+        self.episode_start_s + self.next_reading as f64 * self.period_s <= time_s + EPS
+    }
+
     /// Feeds the forces present at `time_s`, takes every reading that is due, and returns the
     /// map the policy sees at `time_s`.
     pub fn step(&mut self, time_s: f64, forces: &TaxelForces) -> Result<&TaxelMap> {
