@@ -224,18 +224,23 @@ fn tactile_strip(
     area: &Area,
     frames: &[Frame],
     snapshots: usize,
+    t_strip: f32,
     rows: usize,
     cols: usize,
 ) -> DrawResult<()> {
     let area = area.titled(
-        "tactile map over time (top = front, left = robot's left; black = on)",
+        "tactile map over time, up to the termination (top = front, left = robot's left; black = on)",
         ("sans-serif", 18),
     )?;
-    let n = snapshots.clamp(1, frames.len().max(1));
+    // Snapshots spread over [0, t_strip]: up to the termination, where the story is.
+    let shown: Vec<&Frame> = frames.iter().filter(|f| f.t_s <= t_strip + 1e-6).collect();
+    let n = snapshots.clamp(1, shown.len().max(1));
     let cells = area.split_evenly((1, n));
     for (i, cell) in cells.iter().enumerate() {
-        let k = ((i + 1) * frames.len()) / n - 1;
-        let Some(frame) = frames.get(k) else { continue };
+        let k = ((i + 1) * shown.len()) / n;
+        let Some(frame) = k.checked_sub(1).and_then(|k| shown.get(k)) else {
+            continue;
+        };
         let (w, h) = cell.dim_in_pixel();
         let label_h: i32 = 22;
         let px = ((w as i32 - 8) / cols as i32)
@@ -282,11 +287,12 @@ fn contact_pattern(
         .build_cartesian_2d(0.0..t_end, 0.0f32..4.0)?;
     c.configure_mesh()
         .x_desc("t (s)")
-        .y_labels(4)
+        .y_labels(9)
         .y_label_formatter(&|y| {
-            let i = (3.5 - *y).round();
-            if (i - (3.5 - *y)).abs() < 0.26 && (0.0..4.0).contains(&i) {
-                names[i as usize].to_string()
+            // Labels at 0.5, 1.5, 2.5, 3.5: the middle of each leg's band.
+            let k = (*y - 0.5).round();
+            if ((*y - 0.5) - k).abs() < 1e-3 && (0.0..4.0).contains(&k) {
+                names[3 - k as usize].to_string()
             } else {
                 String::new()
             }
@@ -330,7 +336,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     trajectories(&left, &frames)?;
     object_on_back(&right, &frames, t_end, terminated_at_s)?;
     let layout = locotouch_tactile::SensorLayout::go1_back();
-    tactile_strip(&strip, &frames, args.snapshots, layout.rows, layout.cols)?;
+    // Up to a little past the termination (or the whole episode).
+    let t_strip = terminated_at_s.map_or(t_end, |t| (t + 0.1).min(t_end));
+    tactile_strip(
+        &strip,
+        &frames,
+        args.snapshots,
+        t_strip,
+        layout.rows,
+        layout.cols,
+    )?;
     contact_pattern(&bottom, &frames, t_end, dt, terminated_at_s)?;
     root.present()?;
     let lit: usize = frames
