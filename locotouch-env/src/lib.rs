@@ -50,6 +50,7 @@ mod action;
 #[cfg(feature = "sim")]
 mod batch;
 pub mod commands;
+pub mod discrepancy;
 #[cfg(feature = "sim")]
 pub mod env;
 mod error;

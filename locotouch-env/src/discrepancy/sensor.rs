@@ -1,0 +1,734 @@
+//! Sensor tier: the model, its candidate effects, replay of a world trace and the generator.
+
+use locotouch_tactile::{
+    ModelConfig, ObjectShape, ReplayConfig, Replayer, SensorLayout, TactileError, TactileModel,
+    TaxelMap, TaxelModel,
+};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EnvError, Result};
+use crate::recording::{RecordedFrame, RecordingHeader};
+
+fn invalid(name: &'static str, value: f64, reason: &'static str) -> EnvError {
+    EnvError::InvalidConfig {
+        name,
+        value,
+        reason,
+    }
+}
+
+fn tactile(e: TactileError) -> EnvError {
+    EnvError::Model(format!("tactile: {e}"))
+}
+
+/// The sensor model a replay renders with: the paper's sensor model plus whatever effects were
+/// added. Defaults are the baseline of the discrepancy workflow: Expanded footprint
+/// 18.3 x 17.5 mm, threshold 0.05 N, 0.5 % flips each way, no latency, no defects.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorModel {
+    /// Expanded taxel footprint along base x, m. Default 0.0183.
+    pub footprint_x_m: f64,
+    /// Expanded taxel footprint along base y, m. Default 0.0175.
+    pub footprint_y_m: f64,
+    /// Contact threshold, N. Default 0.05.
+    pub threshold_n: f64,
+    /// Probability that a reading flips, each way (0 to 1 and 1 to 0). Default 0.005.
+    pub flip_rate: f64,
+    /// Delay between the world and the map that shows it, s. Default 0.
+    pub latency_s: f64,
+    /// Extra delay per row in scan order (row 1 first), s/row. Default 0.
+    pub row_scan_skew_s_per_row: f64,
+    /// Rows (1-based) that always read 0. Default none.
+    pub dead_rows: Vec<usize>,
+    /// Columns (1-based) that always read 0. Default none.
+    pub dead_columns: Vec<usize>,
+}
+
+impl Default for SensorModel {
+    fn default() -> Self {
+        Self {
+            footprint_x_m: 0.0183,
+            footprint_y_m: 0.0175,
+            threshold_n: 0.05,
+            flip_rate: 0.005,
+            latency_s: 0.0,
+            row_scan_skew_s_per_row: 0.0,
+            dead_rows: Vec::new(),
+            dead_columns: Vec::new(),
+        }
+    }
+}
+
+/// One candidate effect with its parameters. The serde form is the report's:
+/// `{"name": "latency", "parameters": {"seconds": 0.015}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(
+    tag = "name",
+    content = "parameters",
+    rename_all = "snake_case",
+    deny_unknown_fields
+)]
+pub enum SensorEffect {
+    /// The map shows the world `seconds` late.
+    Latency {
+        /// Delay, s.
+        seconds: f64,
+    },
+    /// The taxel footprint (the contact spread) has another size.
+    ContactSpread {
+        /// Footprint along base x, m.
+        footprint_x_m: f64,
+        /// Footprint along base y, m.
+        footprint_y_m: f64,
+    },
+    /// One row never reads contact.
+    DeadRow {
+        /// Row, 1-based (1 = front).
+        row: usize,
+    },
+    /// One column never reads contact.
+    DeadColumn {
+        /// Column, 1-based (1 = robot's left).
+        column: usize,
+    },
+    /// Rows are read one after the other: row r (1-based) shows the world
+    /// `(r - 1) * seconds_per_row` later than row 1.
+    RowScanSkew {
+        /// Delay per row, s.
+        seconds_per_row: f64,
+    },
+    /// Readings flip at another rate (each way).
+    RandomFlips {
+        /// Flip probability per reading.
+        rate: f64,
+    },
+}
+
+impl SensorEffect {
+    /// The effect's name in reports (`latency`, `contact_spread`, ...).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Latency { .. } => "latency",
+            Self::ContactSpread { .. } => "contact_spread",
+            Self::DeadRow { .. } => "dead_row",
+            Self::DeadColumn { .. } => "dead_column",
+            Self::RowScanSkew { .. } => "row_scan_skew",
+            Self::RandomFlips { .. } => "random_flips",
+        }
+    }
+}
+
+impl SensorModel {
+    /// The baseline (the paper's model).
+    pub fn baseline() -> Self {
+        Self::default()
+    }
+
+    /// Checks every parameter against the sensor's `rows x cols` grid.
+    pub fn validated(self, rows: usize, cols: usize) -> Result<Self> {
+        let pos = |name, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(name, v, "must be finite and > 0"))
+            }
+        };
+        pos("footprint_x_m", self.footprint_x_m)?;
+        pos("footprint_y_m", self.footprint_y_m)?;
+        if !(self.threshold_n.is_finite() && self.threshold_n >= 0.0) {
+            return Err(invalid("threshold_n", self.threshold_n, "must be >= 0"));
+        }
+        if !(0.0..=0.5).contains(&self.flip_rate) {
+            return Err(invalid("flip_rate", self.flip_rate, "must be in [0, 0.5]"));
+        }
+        if !(self.latency_s.is_finite() && self.latency_s >= 0.0) {
+            return Err(invalid("latency_s", self.latency_s, "must be >= 0"));
+        }
+        if !self.row_scan_skew_s_per_row.is_finite() {
+            return Err(invalid(
+                "row_scan_skew_s_per_row",
+                self.row_scan_skew_s_per_row,
+                "must be finite",
+            ));
+        }
+        if let Some(r) = self.dead_rows.iter().find(|r| **r == 0 || **r > rows) {
+            return Err(invalid(
+                "dead_rows",
+                *r as f64,
+                "rows are 1-based, within the grid",
+            ));
+        }
+        if let Some(c) = self.dead_columns.iter().find(|c| **c == 0 || **c > cols) {
+            return Err(invalid(
+                "dead_columns",
+                *c as f64,
+                "columns are 1-based, within the grid",
+            ));
+        }
+        Ok(self)
+    }
+
+    /// This model with `effect` added: a latency or skew adds to the one present, a spread or
+    /// a flip rate replaces it, a dead line joins the others.
+    pub fn with(&self, effect: &SensorEffect) -> Self {
+        let mut m = self.clone();
+        match *effect {
+            SensorEffect::Latency { seconds } => m.latency_s += seconds,
+            SensorEffect::ContactSpread {
+                footprint_x_m,
+                footprint_y_m,
+            } => {
+                m.footprint_x_m = footprint_x_m;
+                m.footprint_y_m = footprint_y_m;
+            }
+            SensorEffect::DeadRow { row } => {
+                if !m.dead_rows.contains(&row) {
+                    m.dead_rows.push(row);
+                }
+            }
+            SensorEffect::DeadColumn { column } => {
+                if !m.dead_columns.contains(&column) {
+                    m.dead_columns.push(column);
+                }
+            }
+            SensorEffect::RowScanSkew { seconds_per_row } => {
+                m.row_scan_skew_s_per_row += seconds_per_row;
+            }
+            SensorEffect::RandomFlips { rate } => m.flip_rate = rate,
+        }
+        m
+    }
+
+    /// This model with every effect of `effects` added, in order.
+    pub fn with_all<'a>(&self, effects: impl IntoIterator<Item = &'a SensorEffect>) -> Self {
+        effects.into_iter().fold(self.clone(), |m, e| m.with(e))
+    }
+}
+
+/// The world a recording saw: the object's pose in the base frame at each frame time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldTrace {
+    /// The object.
+    pub shape: ObjectShape,
+    /// Its mass, kg.
+    pub mass_kg: f64,
+    /// Frame times, s, increasing.
+    pub t_s: Vec<f64>,
+    /// Object pose in the base frame at each time.
+    pub object_in_base: Vec<Isometry3<f64>>,
+}
+
+impl WorldTrace {
+    /// The trace of recorded frames.
+    pub fn from_frames(header: &RecordingHeader, frames: &[RecordedFrame]) -> Result<Self> {
+        let t_s: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
+        let object_in_base = frames.iter().map(|f| pose7(&f.object_in_base)).collect();
+        Self::new(header.object, header.mass_kg, t_s, object_in_base)
+    }
+
+    /// Checks that times increase and the lengths match.
+    pub fn new(
+        shape: ObjectShape,
+        mass_kg: f64,
+        t_s: Vec<f64>,
+        object_in_base: Vec<Isometry3<f64>>,
+    ) -> Result<Self> {
+        if t_s.len() != object_in_base.len() {
+            return Err(EnvError::Size {
+                what: "world trace poses",
+                expected: t_s.len(),
+                got: object_in_base.len(),
+            });
+        }
+        if let Some(w) = t_s
+            .windows(2)
+            .find(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        {
+            return Err(invalid("t_s", w[1], "frame times must increase"));
+        }
+        if !(mass_kg.is_finite() && mass_kg > 0.0) {
+            return Err(invalid("mass_kg", mass_kg, "must be > 0"));
+        }
+        Ok(Self {
+            shape: shape.validated().map_err(tactile)?,
+            mass_kg,
+            t_s,
+            object_in_base,
+        })
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// Whether the trace has no frames.
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+
+    /// The pose at time `t` (linear in position, spherical in rotation; held before the first
+    /// and after the last frame).
+    pub fn pose_at(&self, t: f64) -> Option<Isometry3<f64>> {
+        let n = self.t_s.len();
+        let first = *self.object_in_base.first()?;
+        if t <= self.t_s[0] {
+            return Some(first);
+        }
+        if t >= self.t_s[n - 1] {
+            return self.object_in_base.last().copied();
+        }
+        let i = self.t_s.partition_point(|x| *x <= t).saturating_sub(1);
+        let (t0, t1) = (self.t_s[i], self.t_s[i + 1]);
+        let s = (t - t0) / (t1 - t0);
+        let (a, b) = (self.object_in_base[i], self.object_in_base[i + 1]);
+        let p = a.translation.vector.lerp(&b.translation.vector, s);
+        let r = a
+            .rotation
+            .try_slerp(&b.rotation, s, 1e-9)
+            .unwrap_or(a.rotation);
+        Some(Isometry3::from_parts(Translation3::from(p), r))
+    }
+}
+
+/// An `[x, y, z, qw, qx, qy, qz]` pose.
+fn pose7(p: &[f64; 7]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(p[3], p[4], p[5], p[6])),
+    )
+}
+
+/// Height of the object's lowest point in the base frame, m.
+fn lowest_z(shape: &ObjectShape, pose: &Isometry3<f64>) -> f64 {
+    let cz = pose.translation.z;
+    let r = pose.rotation.to_rotation_matrix();
+    let m = r.matrix();
+    match *shape {
+        ObjectShape::Sphere { radius_m } => cz - radius_m,
+        ObjectShape::Cylinder { radius_m, length_m } => {
+            // Axis = local y; its z component decides how the cap and the rim reach down.
+            let az = m[(2, 1)].abs().min(1.0);
+            cz - radius_m * (1.0 - az * az).sqrt() - 0.5 * length_m * az
+        }
+        ObjectShape::Box { size_m } => {
+            cz - 0.5
+                * (size_m[0] * m[(2, 0)].abs()
+                    + size_m[1] * m[(2, 1)].abs()
+                    + size_m[2] * m[(2, 2)].abs())
+        }
+    }
+}
+
+/// Gap between the skin and the object's lowest point above which the object is airborne, m.
+const CONTACT_GAP_M: f64 = 0.001;
+
+/// Renders maps of a world trace under a [`SensorModel`].
+#[derive(Debug, Clone)]
+pub struct SensorRenderer {
+    model: SensorModel,
+    replayer: Replayer,
+    layout: SensorLayout,
+    scratch_forces: locotouch_tactile::TaxelForces,
+    scratch_map: TaxelMap,
+}
+
+impl SensorRenderer {
+    /// A renderer for `model` on the Go1 back skin.
+    pub fn new(model: SensorModel) -> Result<Self> {
+        let layout = SensorLayout::go1_back();
+        let model = model.validated(layout.rows, layout.cols)?;
+        let config = ModelConfig {
+            model: TaxelModel::Expanded,
+            expanded_size_x_m: model.footprint_x_m,
+            expanded_size_y_m: model.footprint_y_m,
+            threshold_n: model.threshold_n,
+            ..ModelConfig::default()
+        };
+        let tactile_model = TactileModel::new(layout.clone(), config).map_err(tactile)?;
+        let scratch_forces = tactile_model.zero_forces();
+        let replayer = Replayer::new(tactile_model, ReplayConfig::default()).map_err(tactile)?;
+        Ok(Self {
+            scratch_map: TaxelMap::zeros(layout.rows, layout.cols),
+            model,
+            replayer,
+            layout,
+            scratch_forces,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &SensorModel {
+        &self.model
+    }
+
+    /// The noise-free map of the world at time `t` into `out` (all rows at one time).
+    fn map_at(&mut self, trace: &WorldTrace, t: f64, out: &mut TaxelMap) -> Result<()> {
+        let Some(pose) = trace.pose_at(t) else {
+            out.bits_mut().fill(false);
+            return Ok(());
+        };
+        if lowest_z(&trace.shape, &pose) > self.layout.plane_z_m + CONTACT_GAP_M {
+            out.bits_mut().fill(false);
+            return Ok(());
+        }
+        match self.replayer.replay_map(
+            &trace.shape,
+            &pose,
+            trace.mass_kg,
+            &mut self.scratch_forces,
+            out,
+        ) {
+            Ok(_) => Ok(()),
+            Err(TactileError::NoSupport) => {
+                out.bits_mut().fill(false);
+                Ok(())
+            }
+            Err(e) => Err(tactile(e)),
+        }
+    }
+
+    /// The noise-free maps of every frame of `trace` (latency, scan skew and dead lines
+    /// applied; no flips).
+    pub fn render_noise_free(&mut self, trace: &WorldTrace) -> Result<Vec<TaxelMap>> {
+        let (rows, cols) = (self.layout.rows, self.layout.cols);
+        let mut out = Vec::with_capacity(trace.len());
+        let mut row_map = TaxelMap::zeros(rows, cols);
+        for &t in &trace.t_s {
+            let mut map = TaxelMap::zeros(rows, cols);
+            let t0 = t - self.model.latency_s;
+            if self.model.row_scan_skew_s_per_row == 0.0 {
+                self.map_at(trace, t0, &mut map)?;
+            } else {
+                for r in 0..rows {
+                    let tr = t0 - r as f64 * self.model.row_scan_skew_s_per_row;
+                    let mut scratch =
+                        std::mem::replace(&mut self.scratch_map, TaxelMap::zeros(0, 0));
+                    self.map_at(trace, tr, &mut scratch)?;
+                    row_map.bits_mut()[r * cols..(r + 1) * cols]
+                        .copy_from_slice(&scratch.bits()[r * cols..(r + 1) * cols]);
+                    self.scratch_map = scratch;
+                }
+                map.bits_mut().copy_from_slice(row_map.bits());
+            }
+            self.kill_dead_lines(&mut map);
+            out.push(map);
+        }
+        Ok(out)
+    }
+
+    fn kill_dead_lines(&self, map: &mut TaxelMap) {
+        let cols = self.layout.cols;
+        let bits = map.bits_mut();
+        for &r in &self.model.dead_rows {
+            bits[(r - 1) * cols..r * cols].fill(false);
+        }
+        for &c in &self.model.dead_columns {
+            for row in bits.chunks_mut(cols) {
+                row[c - 1] = false;
+            }
+        }
+    }
+
+    /// The maps of every frame with the model's seeded flips (each reading flips with
+    /// `flip_rate`, each way); dead lines stay dead.
+    pub fn render(&mut self, trace: &WorldTrace, seed: u64) -> Result<Vec<TaxelMap>> {
+        let mut maps = self.render_noise_free(trace)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let p = self.model.flip_rate;
+        for map in &mut maps {
+            for b in map.bits_mut() {
+                if rng.random::<f64>() < p {
+                    *b = !*b;
+                }
+            }
+            self.kill_dead_lines(map);
+        }
+        Ok(maps)
+    }
+}
+
+/// Mean fraction of the taxels that disagree per frame between two equally long map series.
+pub fn gap(a: &[TaxelMap], b: &[TaxelMap]) -> Result<f64> {
+    if a.len() != b.len() {
+        return Err(EnvError::Size {
+            what: "map series",
+            expected: a.len(),
+            got: b.len(),
+        });
+    }
+    if a.is_empty() {
+        return Ok(0.0);
+    }
+    let mut sum = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        if x.bits().len() != y.bits().len() {
+            return Err(EnvError::Size {
+                what: "map",
+                expected: x.bits().len(),
+                got: y.bits().len(),
+            });
+        }
+        let differ = x
+            .bits()
+            .iter()
+            .zip(y.bits())
+            .filter(|(p, q)| p != q)
+            .count();
+        sum += differ as f64 / x.bits().len().max(1) as f64;
+    }
+    Ok(sum / a.len() as f64)
+}
+
+/// "Measured" frames of `trace` rendered by a `truth` model (which hides its effects from
+/// whoever diagnoses the result), with seeded flips.
+pub fn generate_measured(
+    truth: &SensorModel,
+    trace: &WorldTrace,
+    seed: u64,
+) -> Result<Vec<RecordedFrame>> {
+    let mut renderer = SensorRenderer::new(truth.clone())?;
+    let maps = renderer.render(trace, seed)?;
+    Ok(trace
+        .t_s
+        .iter()
+        .zip(&trace.object_in_base)
+        .zip(maps)
+        .map(|((t, pose), taxels)| {
+            let q = pose.rotation.quaternion();
+            let p = pose.translation.vector;
+            RecordedFrame {
+                t_s: *t,
+                object_in_base: [p.x, p.y, p.z, q.w, q.i, q.j, q.k],
+                taxels,
+                q: None,
+                dq: None,
+                q_target: None,
+                base_ang_vel: None,
+                gravity: None,
+                base_lin_vel: None,
+                foot_contact: None,
+                cmd: None,
+            }
+        })
+        .collect())
+}
+
+/// A seeded world trace that exercises the sensor: the object rests on the back, slides in x
+/// and y at varying speed, yaws, and is lifted off and set down again about once a second (so
+/// onsets and offsets, the edges that reveal timing effects, occur throughout).
+pub fn scripted_trace(
+    shape: ObjectShape,
+    mass_kg: f64,
+    seconds: f64,
+    rate_hz: f64,
+    seed: u64,
+) -> Result<WorldTrace> {
+    if !(seconds > 0.0 && rate_hz > 0.0 && seconds.is_finite() && rate_hz.is_finite()) {
+        return Err(invalid(
+            "seconds/rate_hz",
+            seconds,
+            "must be finite and > 0",
+        ));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = (seconds * rate_hz).round() as usize;
+    let rest = match shape {
+        ObjectShape::Cylinder { radius_m, .. } | ObjectShape::Sphere { radius_m } => radius_m,
+        ObjectShape::Box { size_m } => 0.5 * size_m[2],
+    };
+    let plane_z = SensorLayout::go1_back().plane_z_m;
+    // A few sinusoids of random phase and frequency per coordinate.
+    let mut wave = |amp: f64, f_lo: f64, f_hi: f64| -> [(f64, f64, f64); 3] {
+        std::array::from_fn(|_| {
+            (
+                amp * rng.random_range(0.3..1.0),
+                rng.random_range(f_lo..f_hi),
+                rng.random_range(0.0..std::f64::consts::TAU),
+            )
+        })
+    };
+    let (wx, wy, wyaw) = (
+        wave(0.02, 0.2, 1.5),
+        wave(0.012, 0.2, 1.5),
+        wave(0.12, 0.1, 0.8),
+    );
+    let lift_period_s = 1.0 + rng.random_range(0.0..0.3);
+    let lift_len_s = 0.15;
+    let eval = |w: &[(f64, f64, f64); 3], t: f64| {
+        w.iter()
+            .map(|(a, f, p)| a * (std::f64::consts::TAU * f * t + p).sin())
+            .sum::<f64>()
+    };
+    let mut t_s = Vec::with_capacity(n);
+    let mut poses = Vec::with_capacity(n);
+    for k in 0..n {
+        let t = (k + 1) as f64 / rate_hz;
+        let phase = (t % lift_period_s) / lift_len_s;
+        let lift = if phase < 1.0 {
+            0.006 * (std::f64::consts::PI * phase).sin()
+        } else {
+            0.0
+        };
+        let yaw = eval(&wyaw, t);
+        poses.push(Isometry3::new(
+            Vector3::new(eval(&wx, t), eval(&wy, t), plane_z + rest + lift),
+            Vector3::z() * yaw,
+        ));
+        t_s.push(t);
+    }
+    WorldTrace::new(shape, mass_kg, t_s, poses)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace() -> WorldTrace {
+        scripted_trace(
+            ObjectShape::Cylinder {
+                radius_m: 0.05,
+                length_m: 0.3,
+            },
+            1.0,
+            2.0,
+            100.0,
+            1,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_noise_free_baseline_reproduces_itself_and_the_flips_give_the_floor() {
+        let tr = trace();
+        let mut r = SensorRenderer::new(SensorModel::baseline()).unwrap();
+        let clean = r.render_noise_free(&tr).unwrap();
+        assert_eq!(
+            gap(&clean, &r.render_noise_free(&tr).unwrap()).unwrap(),
+            0.0
+        );
+        assert!(
+            clean.iter().any(|m| m.count_active() > 5),
+            "the object presses the skin"
+        );
+        assert!(
+            clean.iter().any(|m| m.count_active() == 0),
+            "the lifts leave the skin"
+        );
+        let noisy = r.render(&tr, 3).unwrap();
+        let g = gap(&clean, &noisy).unwrap();
+        assert!((g - 0.005).abs() < 0.0015, "flip gap {g}");
+    }
+
+    #[test]
+    fn each_effect_changes_the_maps_where_it_should() {
+        let tr = trace();
+        let base = SensorRenderer::new(SensorModel::baseline())
+            .unwrap()
+            .render_noise_free(&tr)
+            .unwrap();
+        let with = |e: SensorEffect| {
+            SensorRenderer::new(SensorModel::baseline().with(&e))
+                .unwrap()
+                .render_noise_free(&tr)
+                .unwrap()
+        };
+        // A dead row reads 0 and the rest is untouched.
+        let dead = with(SensorEffect::DeadRow { row: 9 });
+        for (a, b) in base.iter().zip(&dead) {
+            for c in 0..13 {
+                assert!(!b.get0(8, c));
+            }
+            for r in (0..17).filter(|r| *r != 8) {
+                for c in 0..13 {
+                    assert_eq!(a.get0(r, c), b.get0(r, c));
+                }
+            }
+        }
+        // A latency of exactly two frames shifts the series by two frames.
+        let late = with(SensorEffect::Latency { seconds: 0.02 });
+        assert_eq!(gap(&base[..base.len() - 2], &late[2..]).unwrap(), 0.0);
+        assert!(gap(&base, &late).unwrap() > 0.0);
+        // A wider footprint lights more taxels.
+        let wide = with(SensorEffect::ContactSpread {
+            footprint_x_m: 0.025,
+            footprint_y_m: 0.024,
+        });
+        let count = |m: &[TaxelMap]| m.iter().map(TaxelMap::count_active).sum::<usize>();
+        assert!(count(&wide) > count(&base));
+        // A scan skew leaves row 1 as it is and delays the last row.
+        let skew = with(SensorEffect::RowScanSkew {
+            seconds_per_row: 0.002,
+        });
+        for (a, b) in base.iter().zip(&skew) {
+            for c in 0..13 {
+                assert_eq!(a.get0(0, c), b.get0(0, c));
+            }
+        }
+        assert!(gap(&base, &skew).unwrap() > 0.0);
+    }
+
+    #[test]
+    fn effects_serialize_in_the_report_form_and_models_reject_bad_values() {
+        let e = SensorEffect::Latency { seconds: 0.015 };
+        let json = serde_json::to_string(&e).unwrap();
+        assert_eq!(json, r#"{"name":"latency","parameters":{"seconds":0.015}}"#);
+        let back: SensorEffect = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, e);
+        assert!(
+            serde_json::from_str::<SensorEffect>(r#"{"name":"latency","parameters":{"s":1}}"#)
+                .is_err()
+        );
+        let bad = SensorModel::baseline().with(&SensorEffect::DeadRow { row: 18 });
+        assert!(SensorRenderer::new(bad).is_err());
+        let bad = SensorModel::baseline().with(&SensorEffect::RandomFlips { rate: 0.7 });
+        assert!(SensorRenderer::new(bad).is_err());
+    }
+
+    #[test]
+    fn traces_reject_times_that_do_not_increase_and_interpolate_between_frames() {
+        let shape = ObjectShape::Sphere { radius_m: 0.05 };
+        let p = |x: f64| Isometry3::translation(x, 0.0, 0.14);
+        assert!(WorldTrace::new(shape, 1.0, vec![0.0, 0.0], vec![p(0.0), p(0.1)]).is_err());
+        assert!(WorldTrace::new(shape, 1.0, vec![0.0, f64::NAN], vec![p(0.0), p(0.1)]).is_err());
+        assert!(WorldTrace::new(shape, 1.0, vec![0.0], vec![]).is_err());
+        let tr = WorldTrace::new(shape, 1.0, vec![0.0, 0.1], vec![p(0.0), p(0.1)]).unwrap();
+        let mid = tr.pose_at(0.025).unwrap().translation.x;
+        assert!((mid - 0.025).abs() < 1e-12);
+        assert_eq!(tr.pose_at(-1.0).unwrap().translation.x, 0.0);
+        assert_eq!(tr.pose_at(9.0).unwrap().translation.x, 0.1);
+    }
+
+    #[test]
+    fn generated_recordings_round_trip_through_the_format() {
+        use crate::recording::{RecordingReader, RecordingWriter};
+        let tr = trace();
+        let truth = SensorModel::baseline().with(&SensorEffect::DeadColumn { column: 4 });
+        let frames = generate_measured(&truth, &tr, 5).unwrap();
+        let header = RecordingHeader {
+            sensor: "go1_back_17x13".into(),
+            object: tr.shape,
+            mass_kg: tr.mass_kg,
+            rate_hz: 100.0,
+        };
+        let mut w = RecordingWriter::new(Vec::new(), &header).unwrap();
+        for f in &frames {
+            w.write(f).unwrap();
+        }
+        let bytes = w.finish().unwrap();
+        let reader = RecordingReader::new(std::io::Cursor::new(bytes)).unwrap();
+        let back: Vec<RecordedFrame> = reader.map(|f| f.unwrap()).collect();
+        assert_eq!(back.len(), frames.len());
+        for (a, b) in frames.iter().zip(&back) {
+            assert_eq!(a.taxels, b.taxels);
+        }
+        let tr2 = WorldTrace::from_frames(&header, &back).unwrap();
+        assert_eq!(tr2.len(), tr.len());
+        // Column 4 never reads contact.
+        assert!(back.iter().all(|f| (0..17).all(|r| !f.taxels.get0(r, 3))));
+    }
+}
