@@ -12,7 +12,10 @@
 //!   model with hidden effects;
 //! - [`gap`]: the per-frame disagreement figure of the report.
 
+mod fit;
 mod sensor;
+
+pub use fit::{Agreement, CandidateFit, fit_candidates, render, sensor_candidates};
 
 pub use sensor::{
     SensorEffect, SensorModel, SensorRenderer, WorldTrace, gap, generate_measured, scripted_trace,
