@@ -2,7 +2,7 @@
 
 use locotouch_tactile::{
     ModelConfig, ObjectShape, ReplayConfig, Replayer, SensorLayout, TactileError, TactileModel,
-    TaxelMap, TaxelModel,
+    TaxelForces, TaxelMap, TaxelModel,
 };
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -46,6 +46,12 @@ pub struct SensorModel {
     pub dead_rows: Vec<usize>,
     /// Columns (1-based) that always read 0. Default none.
     pub dead_columns: Vec<usize>,
+    /// Fraction of the largest force in a taxel's row and in its column that leaks into it
+    /// (matrix-wiring crosstalk). Default 0.
+    pub crosstalk: f64,
+    /// Schmitt band as a fraction of the threshold: a taxel turns on above
+    /// `threshold (1 + h)` and off below `threshold (1 - h)`. Default 0.
+    pub hysteresis: f64,
 }
 
 impl Default for SensorModel {
@@ -59,6 +65,8 @@ impl Default for SensorModel {
             row_scan_skew_s_per_row: 0.0,
             dead_rows: Vec::new(),
             dead_columns: Vec::new(),
+            crosstalk: 0.0,
+            hysteresis: 0.0,
         }
     }
 }
@@ -106,6 +114,22 @@ pub enum SensorEffect {
         /// Flip probability per reading.
         rate: f64,
     },
+    /// The threshold (equivalently, the load the skin sees) is scaled: confounded with the
+    /// object's mass in tactile data alone.
+    ThresholdScale {
+        /// Threshold factor.
+        factor: f64,
+    },
+    /// Matrix-wiring crosstalk: ghosts along the rows and columns of pressed taxels.
+    Crosstalk {
+        /// Leaked fraction of the largest force in the taxel's row and column.
+        fraction: f64,
+    },
+    /// A Schmitt band around the threshold.
+    Hysteresis {
+        /// Band half-width as a fraction of the threshold.
+        fraction: f64,
+    },
 }
 
 impl SensorEffect {
@@ -118,6 +142,9 @@ impl SensorEffect {
             Self::DeadColumn { .. } => "dead_column",
             Self::RowScanSkew { .. } => "row_scan_skew",
             Self::RandomFlips { .. } => "random_flips",
+            Self::ThresholdScale { .. } => "threshold_scale",
+            Self::Crosstalk { .. } => "crosstalk",
+            Self::Hysteresis { .. } => "hysteresis",
         }
     }
 }
@@ -154,6 +181,12 @@ impl SensorModel {
                 self.row_scan_skew_s_per_row,
                 "must be finite",
             ));
+        }
+        if !(0.0..=1.0).contains(&self.crosstalk) {
+            return Err(invalid("crosstalk", self.crosstalk, "must be in [0, 1]"));
+        }
+        if !(0.0..1.0).contains(&self.hysteresis) {
+            return Err(invalid("hysteresis", self.hysteresis, "must be in [0, 1)"));
         }
         if let Some(r) = self.dead_rows.iter().find(|r| **r == 0 || **r > rows) {
             return Err(invalid(
@@ -199,6 +232,9 @@ impl SensorModel {
                 m.row_scan_skew_s_per_row += seconds_per_row;
             }
             SensorEffect::RandomFlips { rate } => m.flip_rate = rate,
+            SensorEffect::ThresholdScale { factor } => m.threshold_n *= factor,
+            SensorEffect::Crosstalk { fraction } => m.crosstalk += fraction,
+            SensorEffect::Hysteresis { fraction } => m.hysteresis = fraction,
         }
         m
     }
@@ -327,14 +363,15 @@ fn lowest_z(shape: &ObjectShape, pose: &Isometry3<f64>) -> f64 {
 /// Gap between the skin and the object's lowest point above which the object is airborne, m.
 const CONTACT_GAP_M: f64 = 0.001;
 
-/// Renders maps of a world trace under a [`SensorModel`].
+/// Renders maps of a world trace under a [`SensorModel`], in a fixed stage order: geometry
+/// (pose at the row's read time, footprint), forces (Winkler-bed replay), crosstalk, threshold
+/// with hysteresis, dead lines, then (for [`SensorRenderer::render`]) flips.
 #[derive(Debug, Clone)]
 pub struct SensorRenderer {
     model: SensorModel,
     replayer: Replayer,
     layout: SensorLayout,
-    scratch_forces: locotouch_tactile::TaxelForces,
-    scratch_map: TaxelMap,
+    scratch: TaxelForces,
 }
 
 impl SensorRenderer {
@@ -350,14 +387,13 @@ impl SensorRenderer {
             ..ModelConfig::default()
         };
         let tactile_model = TactileModel::new(layout.clone(), config).map_err(tactile)?;
-        let scratch_forces = tactile_model.zero_forces();
+        let scratch = tactile_model.zero_forces();
         let replayer = Replayer::new(tactile_model, ReplayConfig::default()).map_err(tactile)?;
         Ok(Self {
-            scratch_map: TaxelMap::zeros(layout.rows, layout.cols),
             model,
             replayer,
             layout,
-            scratch_forces,
+            scratch,
         })
     }
 
@@ -366,55 +402,79 @@ impl SensorRenderer {
         &self.model
     }
 
-    /// The noise-free map of the world at time `t` into `out` (all rows at one time).
-    fn map_at(&mut self, trace: &WorldTrace, t: f64, out: &mut TaxelMap) -> Result<()> {
+    /// The taxel forces of the world at time `t` into `self.scratch` (zero when airborne).
+    fn forces_at(&mut self, trace: &WorldTrace, t: f64) -> Result<()> {
+        self.scratch.clear();
         let Some(pose) = trace.pose_at(t) else {
-            out.bits_mut().fill(false);
             return Ok(());
         };
         if lowest_z(&trace.shape, &pose) > self.layout.plane_z_m + CONTACT_GAP_M {
-            out.bits_mut().fill(false);
             return Ok(());
         }
-        match self.replayer.replay_map(
-            &trace.shape,
-            &pose,
-            trace.mass_kg,
-            &mut self.scratch_forces,
-            out,
-        ) {
+        match self
+            .replayer
+            .replay(&trace.shape, &pose, trace.mass_kg, &mut self.scratch)
+        {
             Ok(_) => Ok(()),
             Err(TactileError::NoSupport) => {
-                out.bits_mut().fill(false);
+                self.scratch.clear();
                 Ok(())
             }
             Err(e) => Err(tactile(e)),
         }
     }
 
-    /// The noise-free maps of every frame of `trace` (latency, scan skew and dead lines
-    /// applied; no flips).
-    pub fn render_noise_free(&mut self, trace: &WorldTrace) -> Result<Vec<TaxelMap>> {
+    /// Taxel forces of every frame (after the timing stages and crosstalk), N, row-major.
+    pub fn render_forces(&mut self, trace: &WorldTrace) -> Result<Vec<Vec<f64>>> {
         let (rows, cols) = (self.layout.rows, self.layout.cols);
         let mut out = Vec::with_capacity(trace.len());
-        let mut row_map = TaxelMap::zeros(rows, cols);
         for &t in &trace.t_s {
-            let mut map = TaxelMap::zeros(rows, cols);
             let t0 = t - self.model.latency_s;
+            let mut f = vec![0.0; rows * cols];
             if self.model.row_scan_skew_s_per_row == 0.0 {
-                self.map_at(trace, t0, &mut map)?;
+                self.forces_at(trace, t0)?;
+                f.copy_from_slice(self.scratch.force_n());
             } else {
                 for r in 0..rows {
-                    let tr = t0 - r as f64 * self.model.row_scan_skew_s_per_row;
-                    let mut scratch =
-                        std::mem::replace(&mut self.scratch_map, TaxelMap::zeros(0, 0));
-                    self.map_at(trace, tr, &mut scratch)?;
-                    row_map.bits_mut()[r * cols..(r + 1) * cols]
-                        .copy_from_slice(&scratch.bits()[r * cols..(r + 1) * cols]);
-                    self.scratch_map = scratch;
+                    self.forces_at(trace, t0 - r as f64 * self.model.row_scan_skew_s_per_row)?;
+                    f[r * cols..(r + 1) * cols]
+                        .copy_from_slice(&self.scratch.force_n()[r * cols..(r + 1) * cols]);
                 }
-                map.bits_mut().copy_from_slice(row_map.bits());
             }
+            if self.model.crosstalk > 0.0 {
+                let row_max: Vec<f64> = f
+                    .chunks(cols)
+                    .map(|row| row.iter().copied().fold(0.0, f64::max))
+                    .collect();
+                let col_max: Vec<f64> = (0..cols)
+                    .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
+                    .collect();
+                for r in 0..rows {
+                    for c in 0..cols {
+                        f[r * cols + c] += self.model.crosstalk * row_max[r].max(col_max[c]);
+                    }
+                }
+            }
+            out.push(f);
+        }
+        Ok(out)
+    }
+
+    /// The noise-free maps of every frame of `trace` (every stage but the flips).
+    pub fn render_noise_free(&mut self, trace: &WorldTrace) -> Result<Vec<TaxelMap>> {
+        let (rows, cols) = (self.layout.rows, self.layout.cols);
+        let forces = self.render_forces(trace)?;
+        let (on, off) = (
+            self.model.threshold_n * (1.0 + self.model.hysteresis),
+            self.model.threshold_n * (1.0 - self.model.hysteresis),
+        );
+        let mut state = vec![false; rows * cols];
+        let mut out = Vec::with_capacity(forces.len());
+        for f in forces {
+            for (s, x) in state.iter_mut().zip(&f) {
+                *s = if *s { *x > off } else { *x > on };
+            }
+            let mut map = TaxelMap::from_bits(rows, cols, state.clone()).map_err(tactile)?;
             self.kill_dead_lines(&mut map);
             out.push(map);
         }
@@ -434,13 +494,19 @@ impl SensorRenderer {
         }
     }
 
-    /// The maps of every frame with the model's seeded flips (each reading flips with
-    /// `flip_rate`, each way); dead lines stay dead.
-    pub fn render(&mut self, trace: &WorldTrace, seed: u64) -> Result<Vec<TaxelMap>> {
-        let mut maps = self.render_noise_free(trace)?;
+    /// Whether a reading (0-based row-major index) is on a dead line.
+    pub fn is_dead(&self, index: usize) -> bool {
+        let cols = self.layout.cols;
+        self.model.dead_rows.contains(&(index / cols + 1))
+            || self.model.dead_columns.contains(&(index % cols + 1))
+    }
+
+    /// Adds the model's seeded flips to noise-free maps (each reading flips with `flip_rate`,
+    /// each way; dead lines stay dead).
+    pub fn add_flips(&self, maps: &mut [TaxelMap], seed: u64) {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let p = self.model.flip_rate;
-        for map in &mut maps {
+        for map in maps.iter_mut() {
             for b in map.bits_mut() {
                 if rng.random::<f64>() < p {
                     *b = !*b;
@@ -448,6 +514,12 @@ impl SensorRenderer {
             }
             self.kill_dead_lines(map);
         }
+    }
+
+    /// The maps of every frame with the model's seeded flips.
+    pub fn render(&mut self, trace: &WorldTrace, seed: u64) -> Result<Vec<TaxelMap>> {
+        let mut maps = self.render_noise_free(trace)?;
+        self.add_flips(&mut maps, seed);
         Ok(maps)
     }
 }

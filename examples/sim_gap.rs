@@ -1,0 +1,190 @@
+//! Finds where simulation and measurement disagree on a recording, names the missing sensor
+//! effects, adds them to the model and shows the gap shrink on held-out data.
+//!
+//! ```sh
+//! # Make a "measured" recording with a hidden effect (or bring a real one):
+//! cargo run --release --example sim_gap -- --generate rec.jsonl \
+//!     --hide '{"name":"latency","parameters":{"seconds":0.03}}'
+//! # Diagnose it:
+//! cargo run --release --example sim_gap -- --measured rec.jsonl --report out.json
+//! ```
+//!
+//! Prints the diagnosis, writes `OUT.json` (`gap_before`, `gap_after`, `noise_floor`, `effects`,
+//! `unexplained`, the fitted `model`, every step, rejected and partial candidates, the
+//! residuals) and two figures beside it: `<stem>_residuals.png` (per-taxel disagreement before
+//! and after) and `<stem>_gap.png` (the held-out gap after each added effect, with the noise
+//! floor).
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+use clap::Parser;
+use locotouch_env::discrepancy::{
+    DiagnosisConfig, EffectKind, SensorEffect, SensorModel, WorldTrace, diagnose,
+    generate_measured, scripted_trace,
+};
+use locotouch_env::recording::{RecordingHeader, RecordingReader, RecordingWriter};
+use locotouch_tactile::ObjectShape;
+
+#[derive(Parser, Debug)]
+#[command(about = "Diagnose the gap between simulated and measured tactile maps")]
+struct Args {
+    /// The measured recording (recording format v1, JSON Lines).
+    #[arg(long)]
+    measured: Option<PathBuf>,
+    /// Where to write the JSON report (figures go beside it).
+    #[arg(long, default_value = "sim_gap_report.json")]
+    report: PathBuf,
+    /// Instead of diagnosing: write a synthetic "measured" recording here.
+    #[arg(long)]
+    generate: Option<PathBuf>,
+    /// Effects hidden in the generated recording, each as JSON
+    /// (`{"name":"dead_row","parameters":{"row":7}}`); repeatable.
+    #[arg(long)]
+    hide: Vec<String>,
+    /// Length of the generated recording, s.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Seed of the generator and of the diagnosis' bootstrap.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Bootstrap replicates of the critical value.
+    #[arg(long, default_value_t = 60)]
+    bootstrap: usize,
+    /// Leave these effect kinds out of the library (snake_case names); repeatable.
+    #[arg(long)]
+    exclude: Vec<String>,
+}
+
+fn header(shape: ObjectShape, mass_kg: f64, rate_hz: f64) -> RecordingHeader {
+    RecordingHeader {
+        sensor: "go1_back_17x13".into(),
+        object: shape,
+        mass_kg,
+        rate_hz,
+    }
+}
+
+fn generate(args: &Args, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let mut truth = SensorModel::baseline();
+    for h in &args.hide {
+        let e: SensorEffect = serde_json::from_str(h).map_err(|e| format!("--hide {h}: {e}"))?;
+        truth = truth.with(&e);
+    }
+    let shape = ObjectShape::Cylinder {
+        radius_m: 0.05,
+        length_m: 0.30,
+    };
+    let rate_hz = 100.0;
+    let trace = scripted_trace(shape, 1.0, args.seconds, rate_hz, args.seed)?;
+    let frames = generate_measured(&truth, &trace, args.seed ^ 0x5eed)?;
+    let mut w = RecordingWriter::new(
+        BufWriter::new(File::create(path)?),
+        &header(shape, 1.0, rate_hz),
+    )?;
+    for f in &frames {
+        w.write(f)?;
+    }
+    w.finish()?;
+    println!(
+        "wrote {} frames ({:.1} s) to {} with {} hidden effect(s)",
+        frames.len(),
+        args.seconds,
+        path.display(),
+        args.hide.len()
+    );
+    Ok(())
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    if let Some(path) = &args.generate {
+        return generate(&args, path);
+    }
+    let measured = args
+        .measured
+        .as_ref()
+        .ok_or("give --measured REC.jsonl (or --generate PATH to make one)")?;
+    let reader = RecordingReader::new(BufReader::new(File::open(measured)?))?;
+    let head = reader.header().clone();
+    let mut frames = Vec::new();
+    for f in reader {
+        frames.push(f?);
+    }
+    let trace = WorldTrace::from_frames(&head, &frames)?;
+    let maps: Vec<_> = frames.into_iter().map(|f| f.taxels).collect();
+    let library: Vec<EffectKind> = EffectKind::ALL
+        .into_iter()
+        .filter(|k| {
+            let name = serde_json::to_string(k).unwrap_or_default();
+            !args.exclude.iter().any(|x| name.trim_matches('"') == x)
+        })
+        .collect();
+    let config = DiagnosisConfig {
+        library,
+        bootstrap: args.bootstrap,
+        seed: args.seed,
+        ..DiagnosisConfig::default()
+    };
+    let d = diagnose(
+        &trace,
+        &maps,
+        head.rate_hz,
+        &SensorModel::baseline(),
+        &config,
+    )?;
+
+    println!("{}\n", d.verdict);
+    println!(
+        "{:<16} {:>10} {:>10} {:>12} {:>12}",
+        "step", "LR", "critical", "gap before", "gap after"
+    );
+    for s in &d.steps {
+        println!(
+            "{:<16} {:>10.1} {:>10.1} {:>11.3}% {:>11.3}%",
+            s.effect.name(),
+            s.lr,
+            s.critical_lr,
+            100.0 * s.holdout_gap_before,
+            100.0 * s.holdout_gap_after
+        );
+    }
+    for r in d.rejected.iter().take(3) {
+        println!(
+            "  not added: {} (LR {:.1}): {}",
+            r.effect.name(),
+            r.lr,
+            r.reason
+        );
+    }
+    let rows = d.residual_after.per_row.len();
+    let cols = d.residual_after.per_column.len();
+    println!("\nresidual by row (final model, % disagreeing):");
+    for (i, r) in d.residual_after.per_row.iter().enumerate() {
+        println!(
+            "  row {:>2} {:>6.2} {}",
+            i + 1,
+            100.0 * r,
+            "#".repeat((r * 2000.0).round().min(60.0) as usize)
+        );
+    }
+    println!(
+        "\ngap_before {:.4}  gap_after {:.4}  noise_floor {:.4}  unexplained {}",
+        d.gap_before, d.gap_after, d.noise_floor, d.unexplained
+    );
+
+    serde_json::to_writer_pretty(BufWriter::new(File::create(&args.report)?), &d)?;
+    let stem = args.report.with_extension("");
+    let residuals = PathBuf::from(format!("{}_residuals.png", stem.display()));
+    let shrink = PathBuf::from(format!("{}_gap.png", stem.display()));
+    locotouch_examples::residual_maps(&residuals, &d, rows, cols)?;
+    locotouch_examples::gap_shrink(&shrink, &d)?;
+    println!(
+        "wrote {}, {} and {}",
+        args.report.display(),
+        residuals.display(),
+        shrink.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,185 @@
+//! The sensor-tier discrepancy workflow on data in which the effect is hidden: a generator
+//! renders "measured" recordings from a truth model; the diagnosis sees only the recording
+//! (world trace + maps) and the baseline model.
+#![allow(clippy::unwrap_used)]
+
+use locotouch_env::discrepancy::{
+    Diagnosis, DiagnosisConfig, EffectKind, SensorEffect, SensorModel, diagnose, generate_measured,
+    scripted_trace,
+};
+use locotouch_tactile::ObjectShape;
+
+const RATE_HZ: f64 = 100.0;
+
+/// Diagnoses a recording made by `truth` (seeded), with `library`.
+fn run(truth: &SensorModel, seed: u64, library: &[EffectKind]) -> Diagnosis {
+    let shape = ObjectShape::Cylinder {
+        radius_m: 0.05,
+        length_m: 0.3,
+    };
+    let trace = scripted_trace(shape, 1.0, 6.0, RATE_HZ, seed).unwrap();
+    let frames = generate_measured(truth, &trace, seed ^ 0xa5a5).unwrap();
+    let maps: Vec<_> = frames.into_iter().map(|f| f.taxels).collect();
+    let config = DiagnosisConfig {
+        library: library.to_vec(),
+        bootstrap: 40,
+        seed,
+        ..DiagnosisConfig::default()
+    };
+    diagnose(&trace, &maps, RATE_HZ, &SensorModel::baseline(), &config).unwrap()
+}
+
+fn names(d: &Diagnosis) -> Vec<&'static str> {
+    d.effects.iter().map(SensorEffect::name).collect()
+}
+
+/// The held-out gap came down to within noise of the floor.
+fn at_floor(d: &Diagnosis) -> bool {
+    d.gap_after <= d.noise_floor * 1.15 + 4.0 * d.noise_floor_sd
+}
+
+fn one(hidden: SensorEffect, seed: u64) -> Diagnosis {
+    let d = run(
+        &SensorModel::baseline().with(&hidden),
+        seed,
+        &EffectKind::ALL,
+    );
+    println!("hidden {hidden:?}:\n{}", d.verdict);
+    d
+}
+
+#[test]
+fn no_effect_is_named_when_none_is_hidden() {
+    for seed in [1, 2, 3] {
+        let d = run(&SensorModel::baseline(), seed, &EffectKind::ALL);
+        assert!(d.effects.is_empty(), "seed {seed}: {}", d.verdict);
+        assert!(!d.unexplained, "seed {seed}: {}", d.verdict);
+        assert!(at_floor(&d), "seed {seed}: {}", d.verdict);
+    }
+}
+
+#[test]
+fn a_hidden_latency_is_named_with_its_value_and_the_gap_falls_to_the_floor() {
+    let d = one(SensorEffect::Latency { seconds: 0.03 }, 4);
+    assert_eq!(names(&d), ["latency"], "{}", d.verdict);
+    let SensorEffect::Latency { seconds } = d.effects[0] else {
+        unreachable!()
+    };
+    assert!((seconds - 0.03).abs() < 0.0025, "fitted {seconds} s");
+    assert!(d.gap_before > 2.0 * d.gap_after);
+    assert!(at_floor(&d), "{}", d.verdict);
+    assert!(!d.unexplained);
+}
+
+#[test]
+fn hidden_dead_lines_are_named_by_row_and_column() {
+    let d = one(SensorEffect::DeadRow { row: 7 }, 5);
+    assert_eq!(
+        d.effects,
+        [SensorEffect::DeadRow { row: 7 }],
+        "{}",
+        d.verdict
+    );
+    assert!(at_floor(&d), "{}", d.verdict);
+    let d = one(SensorEffect::DeadColumn { column: 3 }, 6);
+    assert_eq!(
+        d.effects,
+        [SensorEffect::DeadColumn { column: 3 }],
+        "{}",
+        d.verdict
+    );
+    assert!(at_floor(&d), "{}", d.verdict);
+}
+
+#[test]
+fn a_wider_contact_spread_is_named_with_its_footprint() {
+    let base = SensorModel::baseline();
+    let d = one(
+        SensorEffect::ContactSpread {
+            footprint_x_m: base.footprint_x_m * 1.4,
+            footprint_y_m: base.footprint_y_m * 1.4,
+        },
+        7,
+    );
+    assert_eq!(names(&d), ["contact_spread"], "{}", d.verdict);
+    let SensorEffect::ContactSpread { footprint_x_m, .. } = d.effects[0] else {
+        unreachable!()
+    };
+    assert!(
+        (footprint_x_m / base.footprint_x_m - 1.4).abs() < 0.08,
+        "fitted {footprint_x_m} m"
+    );
+    assert!(at_floor(&d), "{}", d.verdict);
+}
+
+#[test]
+fn a_row_scan_skew_is_told_apart_from_a_latency() {
+    let d = one(
+        SensorEffect::RowScanSkew {
+            seconds_per_row: 0.002,
+        },
+        8,
+    );
+    assert_eq!(names(&d), ["row_scan_skew"], "{}", d.verdict);
+    let SensorEffect::RowScanSkew { seconds_per_row } = d.effects[0] else {
+        unreachable!()
+    };
+    assert!(
+        (seconds_per_row - 0.002).abs() < 0.0004,
+        "fitted {seconds_per_row}"
+    );
+    assert!(at_floor(&d), "{}", d.verdict);
+}
+
+#[test]
+fn a_higher_flip_rate_is_named_as_random_flips() {
+    let d = one(SensorEffect::RandomFlips { rate: 0.02 }, 9);
+    assert_eq!(names(&d), ["random_flips"], "{}", d.verdict);
+    let SensorEffect::RandomFlips { rate } = d.effects[0] else {
+        unreachable!()
+    };
+    assert!((rate - 0.02).abs() < 0.003, "fitted rate {rate}");
+    assert!(at_floor(&d), "{}", d.verdict);
+}
+
+#[test]
+fn two_hidden_effects_are_both_named() {
+    let truth = SensorModel::baseline()
+        .with(&SensorEffect::Latency { seconds: 0.02 })
+        .with(&SensorEffect::DeadRow { row: 7 });
+    let d = run(&truth, 10, &EffectKind::ALL);
+    println!("{}", d.verdict);
+    let mut n = names(&d);
+    n.sort_unstable();
+    assert_eq!(n, ["dead_row", "latency"], "{}", d.verdict);
+    assert!(d.effects.contains(&SensorEffect::DeadRow { row: 7 }));
+    assert!(at_floor(&d), "{}", d.verdict);
+}
+
+#[test]
+fn an_effect_near_the_limit_is_named_right_or_not_at_all() {
+    let d = one(SensorEffect::Latency { seconds: 0.0025 }, 11);
+    assert!(
+        d.effects.is_empty() || names(&d) == ["latency"],
+        "{}",
+        d.verdict
+    );
+    assert!(!d.unexplained || d.effects.is_empty(), "{}", d.verdict);
+}
+
+#[test]
+fn an_effect_missing_from_the_library_is_reported_unexplained() {
+    let library: Vec<EffectKind> = EffectKind::ALL
+        .into_iter()
+        .filter(|k| *k != EffectKind::Crosstalk)
+        .collect();
+    let truth = SensorModel::baseline().with(&SensorEffect::Crosstalk { fraction: 0.08 });
+    let d = run(&truth, 12, &library);
+    println!("{}", d.verdict);
+    assert!(d.unexplained, "{}", d.verdict);
+    assert!(d.effects.is_empty(), "a wrong effect named: {}", d.verdict);
+    // With crosstalk in the library the same data is explained.
+    let d = run(&truth, 12, &EffectKind::ALL);
+    assert_eq!(names(&d), ["crosstalk"], "{}", d.verdict);
+    assert!(!d.unexplained, "{}", d.verdict);
+}
