@@ -569,6 +569,51 @@ impl TransportEnv {
             .map_err(|e| EnvError::Model(format!("tactile: {e}")))
     }
 
+    /// The state now as one frame of the recording format (v1), with every optional field:
+    /// the object pose in the base frame (zeros and identity without an object), the tactile map
+    /// the policy sees, joints and their targets, base rates and gravity in the base frame, the
+    /// feet in contact during the last control step, the command. Time is the episode time.
+    pub fn recorded_frame(&self) -> crate::recording::RecordedFrame {
+        let s = self.world.robot_state();
+        let inv = rotation_from_wxyz(s.base_quat_wxyz).inverse();
+        let to3 = |v: Vector| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
+        let pose = self
+            .object_in_base()
+            .map_or([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], |p| {
+                let q = p.rotation.quaternion();
+                let t = p.translation.vector;
+                [t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+            });
+        crate::recording::RecordedFrame {
+            t_s: f64::from(self.episode_time_s()),
+            object_in_base: pose,
+            taxels: self.tactile_map().clone(),
+            q: Some(s.q.map(f64::from)),
+            dq: Some(s.dq.map(f64::from)),
+            q_target: Some(self.targets.map(f64::from)),
+            base_ang_vel: Some(to3(inv * Vector::from(s.base_ang_vel_w))),
+            gravity: Some(to3(inv * Vector::new(0.0, 0.0, -1.0))),
+            base_lin_vel: Some(to3(inv * Vector::from(s.base_lin_vel_w))),
+            foot_contact: Some(std::array::from_fn(|f| {
+                self.foot_max_force[f] > self.config.foot_contact_n
+            })),
+            cmd: Some(self.effective_command().map(f64::from)),
+        }
+    }
+
+    /// The header of a recording of this environment's object (`None` without one).
+    pub fn recording_header(&self) -> Option<crate::recording::RecordingHeader> {
+        let spec = self.object_spec?;
+        // In f32, as the world steps: 4 x 0.005 s gives exactly 50 Hz.
+        let control_dt = self.config.decimation as f32 * self.world.config().dt_s;
+        Some(crate::recording::RecordingHeader {
+            sensor: "go1_back_17x13".into(),
+            object: tactile_shape(spec.shape),
+            mass_kg: f64::from(spec.mass_kg),
+            rate_hz: f64::from(1.0 / control_dt),
+        })
+    }
+
     /// The object's pose in the robot's base frame, if there is an object.
     pub fn object_in_base(&self) -> Option<Isometry3<f64>> {
         let o = self.world.object_state()?;

@@ -72,6 +72,9 @@ pub struct PhysicsConfig {
     pub velocity_limit_rad_s: [f32; 3],
     /// How PD commands become torques. Default [`MotorModel::DcMotor`].
     pub motor: MotorModel,
+    /// Delay between a joint target and the motor acting on it, s (rounded to whole physics
+    /// steps). Default 0.
+    pub actuator_latency_s: f32,
 }
 
 impl Default for PhysicsConfig {
@@ -85,6 +88,7 @@ impl Default for PhysicsConfig {
             kd: 0.5,
             velocity_limit_rad_s: [30.1, 30.1, 20.06],
             motor: MotorModel::DcMotor,
+            actuator_latency_s: 0.0,
         }
     }
 }
@@ -297,6 +301,8 @@ pub struct Snapshot {
     multibody_joints: MultibodyJointSet,
     tau: [f32; NUM_JOINTS],
     time_s: f64,
+    /// Targets of the last physics steps, newest last (the actuator delay line).
+    target_history: std::collections::VecDeque<[f32; NUM_JOINTS]>,
 }
 
 /// One simulated world: robot, ground and (optionally) an object.
@@ -314,6 +320,8 @@ pub struct World {
     robot_bodies: Vec<RigidBodyHandle>,
     joints: [JointInfo; NUM_JOINTS],
     feet: [ColliderHandle; 4],
+    /// The feet's sphere radii as loaded, m (`None`: a foot geom that is not a sphere).
+    foot_radius_m: [Option<f32>; 4],
     skin: ColliderHandle,
     hips: Vec<ColliderHandle>,
     limbs: Vec<ColliderHandle>,
@@ -363,6 +371,9 @@ impl World {
     pub fn from_mjcf_str(xml: &str, spec: RobotSpec, config: PhysicsConfig) -> Result<Self> {
         if !(config.dt_s.is_finite() && config.dt_s > 0.0) {
             return Err(cfg_err("dt_s", "must be finite and > 0"));
+        }
+        if !(config.actuator_latency_s.is_finite() && config.actuator_latency_s >= 0.0) {
+            return Err(cfg_err("actuator_latency_s", "must be finite and >= 0"));
         }
         if config.solver_iterations == 0 {
             return Err(cfg_err("solver_iterations", "must be >= 1"));
@@ -565,6 +576,12 @@ impl World {
             Some(RigidBodyAdditionalMassProps::MassProps(mp)) => *mp,
             _ => return Err(model_err("the base body has no <inertial> mass properties")),
         };
+        let foot_radius_m = feet.map(|f| {
+            colliders
+                .get(f)
+                .and_then(|c| c.shape().as_ball())
+                .map(|b| b.radius)
+        });
         let mut world = Self {
             config,
             spec,
@@ -579,6 +596,7 @@ impl World {
                 multibody_joints: MultibodyJointSet::new(),
                 tau: [0.0; NUM_JOINTS],
                 time_s: 0.0,
+                target_history: std::collections::VecDeque::new(),
             },
             pipeline: PhysicsPipeline::new(),
             soft_bodies: SoftBodySet::new(),
@@ -587,6 +605,7 @@ impl World {
             robot_bodies,
             joints,
             feet,
+            foot_radius_m,
             skin,
             hips,
             limbs,
@@ -891,7 +910,15 @@ impl World {
                 rb.reset_torques(false);
             }
         }
-        for (k, target) in targets.iter().enumerate() {
+        let delay = self.actuator_delay_steps();
+        let history = &mut self.state.target_history;
+        history.push_back(*targets);
+        while history.len() > delay + 1 {
+            history.pop_front();
+        }
+        // The target issued `delay` steps ago (the oldest known one until there is history).
+        let applied = history.front().copied().unwrap_or(*targets);
+        for (k, target) in applied.iter().enumerate() {
             let j = self.joints[k];
             let (q, dq, axis) = self.joint_state(&j);
             let tau = self.pd_torque(&j, *target, q, dq);
@@ -916,6 +943,85 @@ impl World {
         );
         self.state.time_s += f64::from(self.config.dt_s);
         Ok(())
+    }
+
+    fn actuator_delay_steps(&self) -> usize {
+        (self.config.actuator_latency_s / self.config.dt_s)
+            .round()
+            .max(0.0) as usize
+    }
+
+    /// Fills the actuator delay line with past targets (oldest first, one per physics step),
+    /// as after a reset into the middle of a run.
+    pub fn prime_targets(&mut self, past: &[[f32; NUM_JOINTS]]) {
+        let keep = self.actuator_delay_steps();
+        let h = &mut self.state.target_history;
+        h.clear();
+        h.extend(past.iter().rev().take(keep).rev().copied());
+    }
+
+    /// Sets the robot's velocities after [`World::place_robot`]: joint rates (rad/s) and the
+    /// base's linear and angular velocity in the world, each link moving rigidly with its
+    /// parent plus its joint's rate.
+    pub fn set_robot_velocities(
+        &mut self,
+        dq: &[f32; NUM_JOINTS],
+        base_lin_vel_w: [f32; 3],
+        base_ang_vel_w: [f32; 3],
+    ) -> Result<()> {
+        if !dq
+            .iter()
+            .chain(&base_lin_vel_w)
+            .chain(&base_ang_vel_w)
+            .all(|v| v.is_finite())
+        {
+            return Err(cfg_err("robot velocities", "must be finite"));
+        }
+        if let Some(rb) = self.state.bodies.get_mut(self.base) {
+            rb.set_linvel(Vector::from(base_lin_vel_w), true);
+            rb.set_angvel(Vector::from(base_ang_vel_w), true);
+        }
+        for (k, j) in self.joints.iter().enumerate() {
+            let parent = &self.state.bodies[j.parent];
+            let frame1 = *parent.position() * j.frame1;
+            let axis = frame1.rotation * Vector::X;
+            let omega = parent.angvel() + axis * dq[k];
+            let child_com = self.state.bodies[j.child].center_of_mass();
+            let v = parent.velocity_at_point(child_com)
+                + (axis * dq[k]).cross(child_com - frame1.translation);
+            if let Some(rb) = self.state.bodies.get_mut(j.child) {
+                rb.set_linvel(v, true);
+                rb.set_angvel(omega, true);
+            }
+        }
+        Ok(())
+    }
+
+    /// Grows (or shrinks) every spherical foot by `offset_m` over its loaded radius: a
+    /// compliant foot that touches down earlier.
+    pub fn set_foot_radius_offset(&mut self, offset_m: f32) -> Result<()> {
+        for (f, r0) in self.feet.iter().zip(self.foot_radius_m) {
+            let r0 = r0.ok_or_else(|| model_err("a foot geom is not a sphere"))?;
+            let r = r0 + offset_m;
+            if !(r.is_finite() && r > 0.0) {
+                return Err(cfg_err("foot radius offset", "must keep the radius > 0"));
+            }
+            if let Some(c) = self.state.colliders.get_mut(*f) {
+                c.set_shape(SharedShape::ball(r));
+            }
+        }
+        Ok(())
+    }
+
+    /// The feet's current sphere radii, m (0 for a foot that is not a sphere).
+    pub fn foot_radii_m(&self) -> [f32; 4] {
+        self.feet.map(|f| {
+            self.state
+                .colliders
+                .get(f)
+                .and_then(|c| c.shape().as_ball())
+                .map_or(0.0, |b| b.radius)
+        })
     }
 
     /// The robot's state now.
@@ -943,11 +1049,14 @@ impl World {
     pub fn feet(&self) -> [([f32; 3], [f32; 3]); 4] {
         self.feet.map(|f| {
             let c = &self.state.colliders[f];
-            let p = c.position().translation;
-            let v = c
-                .parent()
-                .and_then(|b| self.state.bodies.get(b))
-                .map_or(Vector::ZERO, |rb| rb.velocity_at_point(p));
+            // From the parent body's pose, which is current right after a placement too
+            // (a collider's own pose is synchronised only by the next step).
+            let body = c.parent().and_then(|b| self.state.bodies.get(b));
+            let p = match (body, c.position_wrt_parent()) {
+                (Some(rb), Some(rel)) => (*rb.position() * *rel).translation,
+                _ => c.position().translation,
+            };
+            let v = body.map_or(Vector::ZERO, |rb| rb.velocity_at_point(p));
             (p.into(), v.into())
         })
     }
@@ -1112,6 +1221,7 @@ impl Clone for World {
             robot_bodies: self.robot_bodies.clone(),
             joints: self.joints,
             feet: self.feet,
+            foot_radius_m: self.foot_radius_m,
             skin: self.skin,
             hips: self.hips.clone(),
             limbs: self.limbs.clone(),

@@ -183,3 +183,77 @@ fn an_effect_missing_from_the_library_is_reported_unexplained() {
     assert_eq!(names(&d), ["crosstalk"], "{}", d.verdict);
     assert!(!d.unexplained, "{}", d.verdict);
 }
+
+/// The fuller run (not in CI): negative controls over 20 seeds and every effect at half and
+/// one and a half times its magnitude. `cargo test --release -p locotouch-env --test
+/// discrepancy -- --ignored --nocapture` prints one line per case.
+#[test]
+#[ignore = "several minutes; the fuller run behind the closing-note figures"]
+fn fuller_run_negative_controls_and_magnitudes() {
+    let mut false_positives = 0;
+    for seed in 100..120 {
+        let d = run(&SensorModel::baseline(), seed, &EffectKind::ALL);
+        if !d.effects.is_empty() || d.unexplained {
+            false_positives += 1;
+            println!("negative control seed {seed}: {}", d.verdict);
+        }
+    }
+    println!("negative controls: {false_positives} of 20 named something");
+    let base = SensorModel::baseline();
+    let mut wrong = 0;
+    for scale in [0.5, 1.5] {
+        let cases = [
+            SensorEffect::Latency {
+                seconds: 0.03 * scale,
+            },
+            SensorEffect::ContactSpread {
+                footprint_x_m: base.footprint_x_m * (1.0 + 0.4 * scale),
+                footprint_y_m: base.footprint_y_m * (1.0 + 0.4 * scale),
+            },
+            SensorEffect::RowScanSkew {
+                seconds_per_row: 0.002 * scale,
+            },
+            SensorEffect::RandomFlips {
+                rate: 0.005 + 0.015 * scale,
+            },
+            SensorEffect::Hysteresis {
+                fraction: 0.4 * scale,
+            },
+            SensorEffect::ThresholdScale {
+                factor: 1.0 + 0.6 * scale,
+            },
+            SensorEffect::Crosstalk {
+                fraction: 0.05 * scale,
+            },
+        ];
+        for (i, hidden) in cases.into_iter().enumerate() {
+            let d = run(&base.with(&hidden), 200 + i as u64, &EffectKind::ALL);
+            let ok = names(&d) == [hidden.name()] && !d.unexplained;
+            let none = d.effects.is_empty() && !d.unexplained;
+            if !ok && !none {
+                wrong += 1;
+            }
+            println!(
+                "{} x{scale}: {} | found {:?} | gap {:.3}% -> {:.3}% (floor {:.3}%)",
+                hidden.name(),
+                if ok {
+                    "right"
+                } else if none {
+                    "none"
+                } else {
+                    "WRONG"
+                },
+                d.effects,
+                100.0 * d.gap_before,
+                100.0 * d.gap_after,
+                100.0 * d.noise_floor
+            );
+        }
+    }
+    println!("wrong names: {wrong}");
+    assert!(
+        false_positives <= 1,
+        "{false_positives} false positives in 20"
+    );
+    assert_eq!(wrong, 0);
+}

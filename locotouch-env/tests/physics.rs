@@ -346,3 +346,46 @@ fn commands_resampled_mid_episode_come_from_the_curriculum_in_force() {
         "vx stayed within the start range ({widest} <= {start})"
     );
 }
+
+#[test]
+fn a_simulated_episode_records_in_the_recording_format_and_reads_back() {
+    use locotouch_env::recording::{RecordingReader, RecordingWriter};
+    let mut env = TransportEnv::new(EnvConfig::default(), 21).unwrap();
+    let header = env.recording_header().unwrap();
+    assert_eq!(header.rate_hz, 50.0);
+    let mut w = RecordingWriter::new(Vec::new(), &header).unwrap();
+    let mut frames = Vec::new();
+    for _ in 0..10 {
+        env.step(&[0.0; 12]).unwrap();
+        let f = env.recorded_frame();
+        w.write(&f).unwrap();
+        frames.push(f);
+    }
+    let bytes = w.finish().unwrap();
+    let reader = RecordingReader::new(std::io::Cursor::new(bytes)).unwrap();
+    assert_eq!(reader.header(), &header);
+    let back: Vec<_> = reader.map(|f| f.unwrap()).collect();
+    assert_eq!(back.len(), frames.len());
+    let last = &back[back.len() - 1];
+    // Standing: gravity points down in the base frame, all four feet on the ground, and the
+    // cylinder lies on the skin (its centre one radius above the plate's top, 0.093 m).
+    let g = last.gravity.unwrap();
+    assert!(g[2] < -0.95, "gravity in base {g:?}");
+    assert_eq!(last.foot_contact, Some([true; 4]));
+    let radius = match header.object {
+        locotouch_tactile::ObjectShape::Cylinder { radius_m, .. } => radius_m,
+        _ => unreachable!("the default object is a cylinder"),
+    };
+    let z = last.object_in_base[2];
+    assert!(
+        (z - 0.093 - radius).abs() < 0.01,
+        "object z {z}, radius {radius}"
+    );
+    for (a, b) in frames.iter().zip(&back) {
+        assert_eq!(a.taxels, b.taxels);
+        assert_eq!(
+            a.q_target.map(|q| q.map(|x| x as f32)),
+            b.q_target.map(|q| q.map(|x| x as f32))
+        );
+    }
+}

@@ -622,9 +622,19 @@ pub fn diagnose(
             holdout_gap_before: gap_now,
             holdout_gap_after: after,
         });
-        model = model.with(&cand.effect);
         effects.push(cand.effect);
-        current = cand.maps;
+        // Joint refinement: every accepted continuous parameter again, with the others in
+        // place, so that a parameter error of one effect is not absorbed by the next.
+        let base_model = baseline.clone().validated(rows, cols)?;
+        for i in 0..effects.len() {
+            refine_accepted(&base_model, &mut effects, i, &data)?;
+        }
+        model = base_model.with_all(&effects);
+        current = render(&model, trace)?;
+        if let Some(last) = steps.last_mut() {
+            last.effect = effects[effects.len() - 1];
+            last.holdout_gap_after = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+        }
     }
 
     // What is left: a flip rate, structure, or nothing.
@@ -814,6 +824,87 @@ fn bootstrap_critical(
 
 /// The 0.1 % upper point of chi^2 with one degree of freedom.
 const CHI2_1_P001: f64 = 10.83;
+
+/// The effect with its continuous parameter multiplied by `s` (`None` for discrete effects).
+fn scaled(e: &SensorEffect, s: f64) -> Option<SensorEffect> {
+    Some(match *e {
+        SensorEffect::Latency { seconds } => SensorEffect::Latency {
+            seconds: seconds * s,
+        },
+        SensorEffect::ContactSpread {
+            footprint_x_m,
+            footprint_y_m,
+        } => SensorEffect::ContactSpread {
+            footprint_x_m: footprint_x_m * s,
+            footprint_y_m: footprint_y_m * s,
+        },
+        SensorEffect::RowScanSkew { seconds_per_row } => SensorEffect::RowScanSkew {
+            seconds_per_row: seconds_per_row * s,
+        },
+        SensorEffect::ThresholdScale { factor } => {
+            SensorEffect::ThresholdScale { factor: factor * s }
+        }
+        SensorEffect::Crosstalk { fraction } => SensorEffect::Crosstalk {
+            fraction: fraction * s,
+        },
+        SensorEffect::Hysteresis { fraction } => SensorEffect::Hysteresis {
+            fraction: (fraction * s).min(0.95),
+        },
+        SensorEffect::DeadRow { .. }
+        | SensorEffect::DeadColumn { .. }
+        | SensorEffect::RandomFlips { .. } => return None,
+    })
+}
+
+/// Golden-section search of accepted effect `i`'s parameter within +-20 % of its value, the
+/// other effects held, on the fit half's likelihood.
+fn refine_accepted(
+    base: &SensorModel,
+    effects: &mut [SensorEffect],
+    i: usize,
+    data: &Data,
+) -> Result<()> {
+    let original = effects[i];
+    if scaled(&original, 1.0).is_none() {
+        return Ok(());
+    }
+    let score = |s: f64, effects: &mut [SensorEffect]| -> Result<f64> {
+        let Some(e) = scaled(&original, s) else {
+            return Ok(f64::NEG_INFINITY);
+        };
+        effects[i] = e;
+        let maps = render(&base.with_all(effects.iter()), data.trace)?;
+        Ok(counts(&maps, data.measured, &data.fit_frames).log_likelihood())
+    };
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (0.8, 1.25);
+    let mut c = b - phi * (b - a);
+    let mut d = a + phi * (b - a);
+    let (mut fc, mut fd) = (score(c, effects)?, score(d, effects)?);
+    for _ in 0..10 {
+        if fc >= fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - phi * (b - a);
+            fc = score(c, effects)?;
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + phi * (b - a);
+            fd = score(d, effects)?;
+        }
+    }
+    let f1 = score(1.0, effects)?;
+    let (s_best, f_best) = if fc >= fd { (c, fc) } else { (d, fd) };
+    effects[i] = if f_best > f1 {
+        scaled(&original, s_best).unwrap_or(original)
+    } else {
+        original
+    };
+    Ok(())
+}
 
 /// Local refinement of a continuous parameter between its grid neighbours (golden section on
 /// the likelihood ratio).

@@ -1,7 +1,7 @@
 //! The discrepancy workflow: compare simulated with measured data, name the missing effect,
 //! add it to the model and show the gap shrink.
 //!
-//! This module holds the sensor tier (the dynamics tier on the rapier world is still to come):
+//! The sensor tier (pure, no `sim` feature):
 //! - [`SensorModel`]: the sensor model a replay renders with (the paper's baseline plus
 //!   effects), a serde configuration the simulator loads;
 //! - [`SensorEffect`]: the library of candidate effects, each a parametric change that composes
@@ -14,6 +14,11 @@
 //! - [`diagnose`]: model selection over the library (two-rate flip likelihood, bootstrap
 //!   critical value, held-out gate, flip-rate and residual-structure checks), returning a
 //!   [`Diagnosis`] with `gap_before`, `gap_after`, `noise_floor`, `effects` and `unexplained`.
+//!
+//!
+//! The dynamics tier (feature `sim`): [`DynamicsModel`] and [`DynamicsEffect`]
+//! (`actuator_latency`, `foot_compliance`, `foot_friction`, `base_mass`), [`generate_dynamics`]
+//! and [`diagnose_dynamics`] (short rollouts of the rapier world from recorded states).
 //!
 //! ```
 //! use locotouch_env::discrepancy::{
@@ -37,10 +42,17 @@
 //! ```
 
 mod diagnose;
+#[cfg(feature = "sim")]
+mod dynamics;
 mod fit;
 mod sensor;
 
 pub use diagnose::{Diagnosis, DiagnosisConfig, EffectKind, Rejected, Residual, Step, diagnose};
+#[cfg(feature = "sim")]
+pub use dynamics::{
+    DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, diagnose_dynamics,
+    generate_dynamics,
+};
 pub use fit::Agreement;
 
 pub use sensor::{

@@ -1,0 +1,694 @@
+//! Dynamics tier: short rollouts of the rapier world from recorded states with the recorded
+//! joint targets, compared with the recorded joints and foot contacts (multiple shooting).
+//!
+//! Every `segment_steps` control steps the world is reset to the recorded state (joint angles
+//! and rates; base roll and pitch from the recorded gravity, its height from the feet in
+//! contact, its velocities; the object at its recorded pose), primed with the recorded targets
+//! for the actuator delay line, and rolled out over the segment. The gap is the mean over
+//! segments of the normalised squared joint error (0.05 rad, 1 rad/s) plus the share of foot
+//! contacts that disagree. Candidates (`actuator_latency`, `foot_compliance`, `foot_friction`,
+//! `base_mass`) are fitted on alternating segments and accepted on the others.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{EnvError, Result};
+use crate::recording::{RecordedFrame, RecordingHeader};
+use crate::world::{ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World};
+use crate::{NUM_JOINTS, default_joint_pos};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The dynamics model a rollout runs: the Go1 world with these changes. Defaults are the
+/// simulator's own (no actuator delay, the model file's feet, foot friction 0.8, no added mass).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsModel {
+    /// Actuator latency, s (whole physics steps of 5 ms). Default 0.
+    pub actuator_latency_s: f64,
+    /// How much further a compliant foot reaches, m (added to the foot spheres). Default 0.
+    pub foot_radius_offset_m: f64,
+    /// Foot friction coefficient (times the ground's 1.0). Default 0.8.
+    pub foot_friction: f64,
+    /// Mass added to the trunk, kg. Default 0.
+    pub base_mass_delta_kg: f64,
+}
+
+impl Default for DynamicsModel {
+    fn default() -> Self {
+        Self {
+            actuator_latency_s: 0.0,
+            foot_radius_offset_m: 0.0,
+            foot_friction: 0.8,
+            base_mass_delta_kg: 0.0,
+        }
+    }
+}
+
+/// One candidate dynamics effect, in the report's form
+/// `{"name": "actuator_latency", "parameters": {"seconds": 0.015}}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(
+    tag = "name",
+    content = "parameters",
+    rename_all = "snake_case",
+    deny_unknown_fields
+)]
+pub enum DynamicsEffect {
+    /// The motors act on targets `seconds` late.
+    ActuatorLatency {
+        /// Delay, s.
+        seconds: f64,
+    },
+    /// Compliant feet touch down early.
+    FootCompliance {
+        /// Extra reach of the foot, m.
+        early_touchdown_m: f64,
+    },
+    /// The feet grip differently.
+    FootFriction {
+        /// Friction coefficient.
+        coefficient: f64,
+    },
+    /// The robot is heavier or lighter.
+    BaseMass {
+        /// Mass added to the trunk, kg.
+        delta_kg: f64,
+    },
+}
+
+impl DynamicsEffect {
+    /// The effect's name in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::ActuatorLatency { .. } => "actuator_latency",
+            Self::FootCompliance { .. } => "foot_compliance",
+            Self::FootFriction { .. } => "foot_friction",
+            Self::BaseMass { .. } => "base_mass",
+        }
+    }
+}
+
+impl DynamicsModel {
+    /// This model with `effect` in place (each effect sets its parameter).
+    pub fn with(&self, effect: &DynamicsEffect) -> Self {
+        let mut m = self.clone();
+        match *effect {
+            DynamicsEffect::ActuatorLatency { seconds } => m.actuator_latency_s = seconds,
+            DynamicsEffect::FootCompliance { early_touchdown_m } => {
+                m.foot_radius_offset_m = early_touchdown_m;
+            }
+            DynamicsEffect::FootFriction { coefficient } => m.foot_friction = coefficient,
+            DynamicsEffect::BaseMass { delta_kg } => m.base_mass_delta_kg = delta_kg,
+        }
+        m
+    }
+
+    /// The Go1 world under this model.
+    pub fn world(&self) -> Result<World> {
+        let mut w = World::go1(PhysicsConfig {
+            actuator_latency_s: self.actuator_latency_s as f32,
+            ..PhysicsConfig::default()
+        })?;
+        w.set_foot_material(self.foot_friction as f32, 0.0);
+        w.set_base_added_mass(self.base_mass_delta_kg as f32)?;
+        w.set_foot_radius_offset(self.foot_radius_offset_m as f32)?;
+        Ok(w)
+    }
+}
+
+/// Physics steps per control step (50 Hz policy, 5 ms physics).
+const DECIMATION: usize = 4;
+/// Normalisers of the joint error: 0.05 rad, 1 rad/s.
+const Q_SCALE: f64 = 0.05;
+const DQ_SCALE: f64 = 1.0;
+/// A foot is in contact above this force, N.
+const CONTACT_N: f32 = 1.0;
+
+fn object_spec() -> ObjectSpec {
+    ObjectSpec {
+        shape: ObjectShape::Cylinder {
+            radius_m: 0.05,
+            length_m: 0.3,
+        },
+        mass_kg: 1.0,
+        friction: 0.9,
+        restitution: 0.0,
+    }
+}
+
+fn rot_from_rpy(roll: f32, pitch: f32) -> [f32; 4] {
+    // q = Ry(pitch) * Rx(roll), as (w, x, y, z).
+    let (cr, sr) = ((0.5 * roll).cos(), (0.5 * roll).sin());
+    let (cp, sp) = ((0.5 * pitch).cos(), (0.5 * pitch).sin());
+    [cp * cr, cp * sr, sp * cr, -sp * sr]
+}
+
+fn rotate(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
+    let [w, x, y, z] = q;
+    let t = [
+        2.0 * (y * v[2] - z * v[1]),
+        2.0 * (z * v[0] - x * v[2]),
+        2.0 * (x * v[1] - y * v[0]),
+    ];
+    [
+        v[0] + w * t[0] + (y * t[2] - z * t[1]),
+        v[1] + w * t[1] + (z * t[0] - x * t[2]),
+        v[2] + w * t[2] + (x * t[1] - y * t[0]),
+    ]
+}
+
+fn quat_mul(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+/// The fields a dynamics frame needs.
+struct DynFrame {
+    q: [f32; NUM_JOINTS],
+    dq: [f32; NUM_JOINTS],
+    q_target: [f32; NUM_JOINTS],
+    gravity: [f32; 3],
+    base_lin_vel: [f32; 3],
+    base_ang_vel: [f32; 3],
+    foot_contact: [bool; 4],
+    object_in_base: [f32; 7],
+}
+
+fn missing(frame: usize, field: &str) -> EnvError {
+    EnvError::Recording {
+        line: frame + 2,
+        field: field.to_string(),
+        message: "the dynamics tier needs this field in every frame".into(),
+    }
+}
+
+fn dyn_frames(frames: &[RecordedFrame]) -> Result<Vec<DynFrame>> {
+    let f32s = |v: &[f64]| -> Vec<f32> { v.iter().map(|x| *x as f32).collect() };
+    frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let arr12 = |v: Option<[f64; 12]>, name| -> Result<[f32; 12]> {
+                let v = v.ok_or_else(|| missing(i, name))?;
+                Ok(std::array::from_fn(|k| v[k] as f32))
+            };
+            let arr3 = |v: Option<[f64; 3]>, name| -> Result<[f32; 3]> {
+                let v = v.ok_or_else(|| missing(i, name))?;
+                Ok(std::array::from_fn(|k| v[k] as f32))
+            };
+            let o = f32s(&f.object_in_base);
+            Ok(DynFrame {
+                q: arr12(f.q, "q")?,
+                dq: arr12(f.dq, "dq")?,
+                q_target: arr12(f.q_target, "q_target")?,
+                gravity: arr3(f.gravity, "gravity")?,
+                base_lin_vel: arr3(f.base_lin_vel, "base_lin_vel")?,
+                base_ang_vel: arr3(f.base_ang_vel, "base_ang_vel")?,
+                foot_contact: f.foot_contact.ok_or_else(|| missing(i, "foot_contact"))?,
+                object_in_base: std::array::from_fn(|k| o[k]),
+            })
+        })
+        .collect()
+}
+
+/// Resets `world` into recorded frame `f` (see the module docs).
+fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
+    let g = f.gravity;
+    let pitch = g[0].clamp(-1.0, 1.0).asin();
+    let roll = (-g[1]).atan2(-g[2]);
+    let quat = rot_from_rpy(roll, pitch);
+    world.place_robot([0.0, 0.0, 1.0], quat, &f.q, [0.0; 3])?;
+    let feet = world.feet();
+    let radii = world.foot_radii_m();
+    let lowest = |only_contact: bool| {
+        feet.iter()
+            .zip(radii)
+            .zip(f.foot_contact)
+            .filter(|(_, c)| !only_contact || *c)
+            .map(|((p, r), _)| p.0[2] - r)
+            .fold(f32::INFINITY, f32::min)
+    };
+    let low = if f.foot_contact.iter().any(|c| *c) {
+        lowest(true)
+    } else {
+        lowest(false)
+    };
+    let z = 1.0 - low;
+    let v_w = rotate(quat, f.base_lin_vel);
+    world.place_robot([0.0, 0.0, z], quat, &f.q, v_w)?;
+    world.set_robot_velocities(&f.dq, v_w, rotate(quat, f.base_ang_vel))?;
+    let o = f.object_in_base;
+    let p = rotate(quat, [o[0], o[1], o[2]]);
+    world.set_object(
+        &object_spec(),
+        [p[0], p[1], p[2] + z],
+        quat_mul(quat, [o[3], o[4], o[5], o[6]]),
+        v_w,
+    )?;
+    Ok(())
+}
+
+/// The error of one segment: rollout from `frames[k]` over `steps` control steps.
+fn segment_error(world: &mut World, frames: &[DynFrame], k: usize, steps: usize) -> Result<f64> {
+    reset_to(world, &frames[k])?;
+    // The delay line: the targets of the frames before, held over their physics steps.
+    let past: Vec<[f32; NUM_JOINTS]> = frames[k.saturating_sub(4)..=k]
+        .iter()
+        .flat_map(|f| std::iter::repeat_n(f.q_target, DECIMATION))
+        .collect();
+    world.prime_targets(&past);
+    let mut readout = ContactReadout::default();
+    let mut err = 0.0;
+    for f in &frames[k + 1..=k + steps] {
+        let mut foot_max = [0.0f32; 4];
+        for _ in 0..DECIMATION {
+            world.step(&f.q_target)?;
+            world.contacts_into(&mut readout);
+            for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
+                *m = m.max(x);
+            }
+        }
+        let s = world.robot_state();
+        let mut e = 0.0;
+        for j in 0..NUM_JOINTS {
+            let dq = f64::from(s.q[j] - f.q[j]) / Q_SCALE;
+            let dv = f64::from(s.dq[j] - f.dq[j]) / DQ_SCALE;
+            e += dq * dq + dv * dv;
+        }
+        let contacts = foot_max
+            .iter()
+            .zip(f.foot_contact)
+            .filter(|(m, c)| (**m > CONTACT_N) != *c)
+            .count();
+        err += e / (2 * NUM_JOINTS) as f64 + contacts as f64 / 4.0;
+    }
+    Ok(err / steps as f64)
+}
+
+/// Settings of the dynamics diagnosis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsDiagnosisConfig {
+    /// Control steps per rollout segment. Default 10 (0.2 s at 50 Hz).
+    pub segment_steps: usize,
+    /// Most effects added. Default 3.
+    pub max_effects: usize,
+    /// Seed of the noise-floor recording.
+    pub seed: u64,
+}
+
+impl Default for DynamicsDiagnosisConfig {
+    fn default() -> Self {
+        Self {
+            segment_steps: 10,
+            max_effects: 3,
+            seed: 0,
+        }
+    }
+}
+
+/// What the dynamics diagnosis found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DynamicsDiagnosis {
+    /// Held-out gap of the baseline (mean normalised segment error).
+    pub gap_before: f64,
+    /// Held-out gap of the final model.
+    pub gap_after: f64,
+    /// The gap the final model has against a recording it made itself with the same targets
+    /// and measurement noise: what resets and noise alone leave.
+    pub noise_floor: f64,
+    /// The effects added, in order.
+    pub effects: Vec<DynamicsEffect>,
+    /// Held-out gap after each effect.
+    pub gaps: Vec<f64>,
+    /// True when the final gap stays well above the floor.
+    pub unexplained: bool,
+    /// The final model.
+    pub model: DynamicsModel,
+    /// One paragraph for people.
+    pub verdict: String,
+}
+
+fn candidates(model: &DynamicsModel) -> Vec<DynamicsEffect> {
+    let mut c = Vec::new();
+    for k in 1..=8 {
+        c.push(DynamicsEffect::ActuatorLatency {
+            seconds: 0.005 * f64::from(k),
+        });
+    }
+    for k in 1..=6 {
+        c.push(DynamicsEffect::FootCompliance {
+            early_touchdown_m: 0.002 * f64::from(k),
+        });
+    }
+    for mu in [0.2, 0.3, 0.4, 0.5, 0.6, 1.0, 1.2, 1.5] {
+        c.push(DynamicsEffect::FootFriction { coefficient: mu });
+    }
+    for d in [-1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0, 3.0] {
+        c.push(DynamicsEffect::BaseMass { delta_kg: d });
+    }
+    c.retain(|e| model.with(e) != *model);
+    c
+}
+
+/// Per-segment errors of `model` over the segments starting at `starts`.
+fn errors(
+    model: &DynamicsModel,
+    frames: &[DynFrame],
+    starts: &[usize],
+    steps: usize,
+) -> Result<Vec<f64>> {
+    let mut world = model.world()?;
+    starts
+        .iter()
+        .map(|&k| segment_error(&mut world, frames, k, steps))
+        .collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Diagnoses a recording with the dynamics fields against `baseline`.
+pub fn diagnose_dynamics(
+    frames: &[RecordedFrame],
+    baseline: &DynamicsModel,
+    config: &DynamicsDiagnosisConfig,
+) -> Result<DynamicsDiagnosis> {
+    use rayon::prelude::*;
+    let h = config.segment_steps.max(1);
+    let dyn_f = dyn_frames(frames)?;
+    // Segments start where the robot is upright (tilt below 30 degrees) with two feet or more
+    // down: a reset cannot place a fallen robot from the recorded fields.
+    let upright =
+        |f: &DynFrame| f.gravity[2] < -0.866 && f.foot_contact.iter().filter(|c| **c).count() >= 2;
+    let starts: Vec<usize> = (0..dyn_f.len().saturating_sub(h + 1))
+        .step_by(h)
+        .filter(|&k| upright(&dyn_f[k]))
+        .collect();
+    if starts.len() < 4 {
+        return Err(EnvError::InvalidConfig {
+            name: "recording length",
+            value: dyn_f.len() as f64,
+            reason: "needs at least four rollout segments",
+        });
+    }
+    let fit: Vec<usize> = starts.iter().copied().step_by(2).collect();
+    let hold: Vec<usize> = starts.iter().copied().skip(1).step_by(2).collect();
+    let mut model = baseline.clone();
+    let mut effects = Vec::new();
+    let mut gaps = Vec::new();
+    let base_hold = errors(&model, &dyn_f, &hold, h)?;
+    let gap_before = mean(&base_hold);
+    let mut cur_fit = mean(&errors(&model, &dyn_f, &fit, h)?);
+    let mut cur_hold = base_hold;
+    for _ in 0..config.max_effects {
+        let cands = candidates(&model)
+            .into_iter()
+            .filter(|e| {
+                !effects
+                    .iter()
+                    .any(|a: &DynamicsEffect| a.name() == e.name())
+            })
+            .collect::<Vec<_>>();
+        let scored: Vec<(DynamicsEffect, f64)> = cands
+            .par_iter()
+            .map(|e| Ok((*e, mean(&errors(&model.with(e), &dyn_f, &fit, h)?))))
+            .collect::<Result<Vec<_>>>()?;
+        let Some((best, best_fit)) = scored.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            break;
+        };
+        if best_fit > 0.9 * cur_fit {
+            break;
+        }
+        let new_hold = errors(&model.with(&best), &dyn_f, &hold, h)?;
+        let diffs: Vec<f64> = cur_hold.iter().zip(&new_hold).map(|(a, b)| a - b).collect();
+        let gain = mean(&diffs);
+        let sd = (diffs.iter().map(|d| (d - gain) * (d - gain)).sum::<f64>()
+            / (diffs.len().max(2) - 1) as f64)
+            .sqrt();
+        if gain <= 2.0 * sd / (diffs.len() as f64).sqrt() {
+            break;
+        }
+        model = model.with(&best);
+        effects.push(best);
+        cur_fit = best_fit;
+        cur_hold = new_hold;
+        gaps.push(mean(&cur_hold));
+    }
+    let gap_after = mean(&cur_hold);
+    // The floor: the final model against a recording it makes itself from the first recorded
+    // state with the recorded targets and the same measurement noise.
+    let targets: Vec<[f32; NUM_JOINTS]> = dyn_f.iter().map(|f| f.q_target).collect();
+    let own = record_rollout(&model, &dyn_f[0], &targets, config.seed)?;
+    let own_f = dyn_frames(&own)?;
+    let floor = mean(&errors(&model, &own_f, &hold, h)?);
+    let unexplained = gap_after > 1.5 * floor + 0.02;
+    let pct = |x: f64| format!("{x:.4}");
+    let verdict = if effects.is_empty() && !unexplained {
+        format!(
+            "No missing dynamics effect: held-out gap {} against a floor of {}.",
+            pct(gap_before),
+            pct(floor)
+        )
+    } else {
+        let names: Vec<String> = effects
+            .iter()
+            .map(|e| serde_json::to_string(e).unwrap_or_default())
+            .collect();
+        let mut s = format!(
+            "Dynamics effect(s), in the order added: [{}]. Held-out gap {} -> {} (floor {}).",
+            names.join(", "),
+            pct(gap_before),
+            pct(gap_after),
+            pct(floor)
+        );
+        if unexplained {
+            s.push_str(" A gap remains that no dynamics candidate explains.");
+        }
+        s
+    };
+    Ok(DynamicsDiagnosis {
+        gap_before,
+        gap_after,
+        noise_floor: floor,
+        effects,
+        gaps,
+        unexplained,
+        model,
+        verdict,
+    })
+}
+
+/// Measurement noise of the generated recordings: joint angles 0.002 rad, rates 0.05 rad/s.
+const Q_NOISE: f32 = 0.002;
+const DQ_NOISE: f32 = 0.05;
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
+    let (u1, u2): (f32, f32) = (rng.random::<f32>().max(1e-12), rng.random());
+    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+}
+
+/// One recorded frame of `world` now (with measurement noise).
+fn frame_of(
+    world: &World,
+    t_s: f64,
+    q_target: &[f32; NUM_JOINTS],
+    foot_max: [f32; 4],
+    rng: &mut ChaCha8Rng,
+) -> RecordedFrame {
+    let s = world.robot_state();
+    let [w, x, y, z] = s.base_quat_wxyz;
+    let inv = [w, -x, -y, -z];
+    let to64 = |v: [f32; 3]| v.map(f64::from);
+    let (pos, quat) = world
+        .object_state()
+        .map_or(([0.0; 3], [1.0, 0.0, 0.0, 0.0]), |o| {
+            let d = [
+                o.pos_w[0] - s.base_pos_w[0],
+                o.pos_w[1] - s.base_pos_w[1],
+                o.pos_w[2] - s.base_pos_w[2],
+            ];
+            (rotate(inv, d), quat_mul(inv, o.quat_wxyz))
+        });
+    RecordedFrame {
+        t_s,
+        object_in_base: [pos[0], pos[1], pos[2], quat[0], quat[1], quat[2], quat[3]].map(f64::from),
+        taxels: locotouch_tactile::TaxelMap::zeros(17, 13),
+        q: Some(std::array::from_fn(|k| {
+            f64::from(s.q[k] + Q_NOISE * gaussian(rng))
+        })),
+        dq: Some(std::array::from_fn(|k| {
+            f64::from(s.dq[k] + DQ_NOISE * gaussian(rng))
+        })),
+        q_target: Some(q_target.map(f64::from)),
+        base_ang_vel: Some(to64(rotate(inv, s.base_ang_vel_w))),
+        gravity: Some(to64(rotate(inv, [0.0, 0.0, -1.0]))),
+        base_lin_vel: Some(to64(rotate(inv, s.base_lin_vel_w))),
+        foot_contact: Some(foot_max.map(|f| f > CONTACT_N)),
+        cmd: Some([0.0; 3]),
+    }
+}
+
+/// Rolls `model` out from `start` with `targets` (one per control step) and records it.
+fn record_rollout(
+    model: &DynamicsModel,
+    start: &DynFrame,
+    targets: &[[f32; NUM_JOINTS]],
+    seed: u64,
+) -> Result<Vec<RecordedFrame>> {
+    let mut world = model.world()?;
+    reset_to(&mut world, start)?;
+    world.prime_targets(&vec![start.q_target; 8]);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut readout = ContactReadout::default();
+    let mut out = Vec::with_capacity(targets.len());
+    let start_contact = start
+        .foot_contact
+        .map(|c| if c { 2.0 * CONTACT_N } else { 0.0 });
+    out.push(frame_of(
+        &world,
+        0.0,
+        &start.q_target,
+        start_contact,
+        &mut rng,
+    ));
+    for (i, t) in targets.iter().enumerate().skip(1) {
+        let mut foot_max = [0.0f32; 4];
+        for _ in 0..DECIMATION {
+            world.step(t)?;
+            world.contacts_into(&mut readout);
+            for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
+                *m = m.max(x);
+            }
+        }
+        out.push(frame_of(&world, i as f64 * 0.02, t, foot_max, &mut rng));
+    }
+    Ok(out)
+}
+
+/// A "measured" recording of the Go1 under a `truth` model with hidden effects: it stands for
+/// a second, then steps in place (diagonal pairs lifting in turn every 0.6 s) with smooth
+/// random offsets on every joint (new every 0.24 s: +-0.05 rad on the hips, +-0.15 on thighs
+/// and calves), for `seconds`, recorded at 50 Hz with measurement noise (0.002 rad,
+/// 0.05 rad/s); the taxel maps are left empty.
+pub fn generate_dynamics(
+    truth: &DynamicsModel,
+    seconds: f64,
+    seed: u64,
+) -> Result<(RecordingHeader, Vec<RecordedFrame>)> {
+    let mut world = truth.world()?;
+    let default = default_joint_pos();
+    world.place_robot([0.0, 0.0, 0.28], [1.0, 0.0, 0.0, 0.0], &default, [0.0; 3])?;
+    world.set_object(
+        &object_spec(),
+        [0.0, 0.0, 0.28 + 0.093 + 0.051],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0; 3],
+    )?;
+    for _ in 0..200 {
+        world.step(&default)?;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = (seconds * 50.0).round() as usize;
+    let amp = |k: usize| if k.is_multiple_of(3) { 0.05 } else { 0.15 };
+    let mut knot_a: [f32; NUM_JOINTS] = [0.0; NUM_JOINTS];
+    let mut knot_b: [f32; NUM_JOINTS] =
+        std::array::from_fn(|k| amp(k) * (2.0 * rng.random::<f32>() - 1.0));
+    let mut readout = ContactReadout::default();
+    let mut frames = Vec::with_capacity(n);
+    for i in 0..n {
+        if i % 12 == 0 && i > 0 {
+            knot_a = knot_b;
+            knot_b = std::array::from_fn(|k| amp(k) * (2.0 * rng.random::<f32>() - 1.0));
+        }
+        let s = (i % 12) as f32 / 12.0;
+        // Stepping in place: the diagonal pairs (FR+RL, FL+RR) lift their feet in turn every
+        // 0.6 s (calf folded 0.45 rad, thigh 0.2), so touchdowns happen throughout.
+        let phase = std::f32::consts::TAU * (i as f32 * 0.02) / 0.6;
+        let lift = |leg: usize| {
+            let p = if leg == 0 || leg == 3 {
+                phase
+            } else {
+                phase + std::f32::consts::PI
+            };
+            p.sin().max(0.0)
+        };
+        let target: [f32; NUM_JOINTS] = std::array::from_fn(|k| {
+            let step = match k % 3 {
+                1 => 0.2 * lift(k / 3),
+                2 => -0.45 * lift(k / 3),
+                _ => 0.0,
+            };
+            default[k] + step + knot_a[k] + s * (knot_b[k] - knot_a[k])
+        });
+        let mut foot_max = [0.0f32; 4];
+        for _ in 0..DECIMATION {
+            world.step(&target)?;
+            world.contacts_into(&mut readout);
+            for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
+                *m = m.max(x);
+            }
+        }
+        frames.push(frame_of(
+            &world,
+            (i + 1) as f64 * 0.02,
+            &target,
+            foot_max,
+            &mut rng,
+        ));
+    }
+    let header = RecordingHeader {
+        sensor: "go1_back_17x13".into(),
+        object: locotouch_tactile::ObjectShape::Cylinder {
+            radius_m: 0.05,
+            length_m: 0.3,
+        },
+        mass_kg: 1.0,
+        rate_hz: 50.0,
+    };
+    Ok((header, frames))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reset_reproduces_the_recorded_joints_and_the_rollout_stays_close() {
+        let m = DynamicsModel::default();
+        let (_, frames) = generate_dynamics(&m, 2.0, 1).unwrap();
+        let f = dyn_frames(&frames).unwrap();
+        let mut w = m.world().unwrap();
+        for k in [10usize, 40, 70] {
+            reset_to(&mut w, &f[k]).unwrap();
+            let s = w.robot_state();
+            for j in 0..NUM_JOINTS {
+                assert!((s.q[j] - f[k].q[j]).abs() < 1e-4);
+                assert!((s.dq[j] - f[k].dq[j]).abs() < 1e-3);
+            }
+            // Same model, recorded targets: after 0.1 s the joints are within measurement
+            // noise plus what the reset cannot know (the object's and feet's exact state).
+            let err = segment_error(&mut w, &f, k, 5).unwrap();
+            assert!(err < 0.5, "segment {k}: normalised error {err}");
+        }
+    }
+
+    #[test]
+    fn recordings_without_the_dynamics_fields_are_refused_naming_the_field() {
+        let m = DynamicsModel::default();
+        let (_, mut frames) = generate_dynamics(&m, 0.5, 1).unwrap();
+        frames[3].dq = None;
+        let e = diagnose_dynamics(&frames, &m, &DynamicsDiagnosisConfig::default()).unwrap_err();
+        assert!(e.to_string().contains("dq"), "{e}");
+    }
+}
