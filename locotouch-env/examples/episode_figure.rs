@@ -58,22 +58,6 @@ struct Frame {
     feet_in_contact: [bool; 4],
 }
 
-fn rotate_inverse(q_wxyz: [f32; 4], v: [f32; 3]) -> [f32; 3] {
-    // v' = q^-1 v q for a unit quaternion: rotate by the conjugate.
-    let [w, x, y, z] = q_wxyz;
-    let (x, y, z) = (-x, -y, -z);
-    let t = [
-        2.0 * (y * v[2] - z * v[1]),
-        2.0 * (z * v[0] - x * v[2]),
-        2.0 * (x * v[1] - y * v[0]),
-    ];
-    [
-        v[0] + w * t[0] + (y * t[2] - z * t[1]),
-        v[1] + w * t[1] + (z * t[0] - x * t[2]),
-        v[2] + w * t[2] + (x * t[1] - y * t[0]),
-    ]
-}
-
 fn gaussian(rng: &mut impl Rng) -> f32 {
     let (u1, u2): (f32, f32) = (rng.random::<f32>().max(1e-12), rng.random());
     (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
@@ -99,13 +83,9 @@ fn rollout(args: &Args) -> Result<Rollout, Box<dyn std::error::Error>> {
         let info = env.step(&action)?;
         let robot = env.world().robot_state();
         let object = env.world().object_state();
-        let object_in_base = object.map(|o| {
-            let d = [
-                o.pos_w[0] - robot.base_pos_w[0],
-                o.pos_w[1] - robot.base_pos_w[1],
-                o.pos_w[2] - robot.base_pos_w[2],
-            ];
-            rotate_inverse(robot.base_quat_wxyz, d)
+        let object_in_base = env.object_in_base().map(|p| {
+            let t = p.translation.vector;
+            [t.x as f32, t.y as f32, t.z as f32]
         });
         let contacts = env.contacts();
         frames.push(Frame {

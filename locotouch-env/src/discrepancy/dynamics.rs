@@ -13,7 +13,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{EnvError, Result};
 use crate::recording::{RecordedFrame, RecordingHeader};
-use crate::world::{ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World};
+use crate::world::{
+    ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World, rotation_from_wxyz, wxyz,
+};
+use rapier3d::math::{Rotation, Vector};
 use crate::{NUM_JOINTS, default_joint_pos};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -136,34 +139,14 @@ fn object_spec() -> ObjectSpec {
     }
 }
 
-fn rot_from_rpy(roll: f32, pitch: f32) -> [f32; 4] {
-    // q = Ry(pitch) * Rx(roll), as (w, x, y, z).
-    let (cr, sr) = ((0.5 * roll).cos(), (0.5 * roll).sin());
-    let (cp, sp) = ((0.5 * pitch).cos(), (0.5 * pitch).sin());
-    [cp * cr, cp * sr, sp * cr, -sp * sr]
-}
-
+/// Rotates `v` by the (w, x, y, z) quaternion `q`.
 fn rotate(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
-    let [w, x, y, z] = q;
-    let t = [
-        2.0 * (y * v[2] - z * v[1]),
-        2.0 * (z * v[0] - x * v[2]),
-        2.0 * (x * v[1] - y * v[0]),
-    ];
-    [
-        v[0] + w * t[0] + (y * t[2] - z * t[1]),
-        v[1] + w * t[1] + (z * t[0] - x * t[2]),
-        v[2] + w * t[2] + (x * t[1] - y * t[0]),
-    ]
+    (rotation_from_wxyz(q) * Vector::from(v)).into()
 }
 
+/// The product `a * b` of two (w, x, y, z) quaternions.
 fn quat_mul(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
-    [
-        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
-        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
-        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
-        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
-    ]
+    wxyz(rotation_from_wxyz(a) * rotation_from_wxyz(b))
 }
 
 /// The fields a dynamics frame needs.
@@ -220,7 +203,7 @@ fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
     let g = f.gravity;
     let pitch = g[0].clamp(-1.0, 1.0).asin();
     let roll = (-g[1]).atan2(-g[2]);
-    let quat = rot_from_rpy(roll, pitch);
+    let quat = wxyz(Rotation::from_rotation_y(pitch) * Rotation::from_rotation_x(roll));
     world.place_robot([0.0, 0.0, 1.0], quat, &f.q, [0.0; 3])?;
     let feet = world.feet();
     let radii = world.foot_radii_m();
