@@ -11,7 +11,9 @@
 //!
 //! Prints the diagnosis, writes `OUT.json` (`gap_before`, `gap_after`, `noise_floor`, `effects`,
 //! `unexplained`, the fitted `model`, every step, rejected and partial candidates, the
-//! residuals) and two figures beside it: `<stem>_residuals.png` (per-taxel disagreement before
+//! residuals; and, when every frame carries the dynamics fields `q`, `dq`, `q_target`,
+//! `gravity`, `base_lin_vel`, `base_ang_vel`, `foot_contact`, a `dynamics` section from short
+//! rollouts of the rapier world) and two figures beside it: `<stem>_residuals.png` (per-taxel disagreement before
 //! and after) and `<stem>_gap.png` (the held-out gap after each added effect, with the noise
 //! floor).
 
@@ -21,7 +23,8 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use locotouch_env::discrepancy::{
-    DiagnosisConfig, EffectKind, SensorEffect, SensorModel, WorldTrace, diagnose,
+    DiagnosisConfig, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, EffectKind,
+    SensorEffect, SensorModel, WorldTrace, diagnose, diagnose_dynamics, generate_dynamics,
     generate_measured, scripted_trace,
 };
 use locotouch_env::recording::{RecordingHeader, RecordingReader, RecordingWriter};
@@ -43,6 +46,11 @@ struct Args {
     /// (`{"name":"dead_row","parameters":{"row":7}}`); repeatable.
     #[arg(long)]
     hide: Vec<String>,
+    /// Dynamics effects hidden in a generated recording of the simulated Go1 stepping in place
+    /// (`{"name":"actuator_latency","parameters":{"seconds":0.02}}`); repeatable. With any, the
+    /// recording comes from the rapier world and carries the dynamics fields.
+    #[arg(long)]
+    hide_dynamics: Vec<String>,
     /// Length of the generated recording, s.
     #[arg(long, default_value_t = 10.0)]
     seconds: f64,
@@ -67,6 +75,27 @@ fn header(shape: ObjectShape, mass_kg: f64, rate_hz: f64) -> RecordingHeader {
 }
 
 fn generate(args: &Args, path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    if !args.hide_dynamics.is_empty() {
+        let mut truth = DynamicsModel::default();
+        for h in &args.hide_dynamics {
+            let e: DynamicsEffect =
+                serde_json::from_str(h).map_err(|e| format!("--hide-dynamics {h}: {e}"))?;
+            truth = truth.with(&e);
+        }
+        let (head, frames) = generate_dynamics(&truth, args.seconds, args.seed)?;
+        let mut w = RecordingWriter::new(BufWriter::new(File::create(path)?), &head)?;
+        for f in &frames {
+            w.write(f)?;
+        }
+        w.finish()?;
+        println!(
+            "wrote {} frames of the simulated Go1 to {} with {} hidden dynamics effect(s)",
+            frames.len(),
+            path.display(),
+            args.hide_dynamics.len()
+        );
+        return Ok(());
+    }
     let mut truth = SensorModel::baseline();
     for h in &args.hide {
         let e: SensorEffect = serde_json::from_str(h).map_err(|e| format!("--hide {h}: {e}"))?;
@@ -112,6 +141,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for f in reader {
         frames.push(f?);
     }
+    let has_dynamics = frames.iter().all(|f| {
+        f.q.is_some()
+            && f.dq.is_some()
+            && f.q_target.is_some()
+            && f.gravity.is_some()
+            && f.base_lin_vel.is_some()
+            && f.base_ang_vel.is_some()
+            && f.foot_contact.is_some()
+    });
+    let dynamics = if has_dynamics {
+        let d = diagnose_dynamics(
+            &frames,
+            &DynamicsModel::default(),
+            &DynamicsDiagnosisConfig {
+                seed: args.seed,
+                ..DynamicsDiagnosisConfig::default()
+            },
+        )?;
+        Some(d)
+    } else {
+        None
+    };
     let trace = WorldTrace::from_frames(&head, &frames)?;
     let maps: Vec<_> = frames.into_iter().map(|f| f.taxels).collect();
     let library: Vec<EffectKind> = EffectKind::ALL
@@ -174,7 +225,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         d.gap_before, d.gap_after, d.noise_floor, d.unexplained
     );
 
-    serde_json::to_writer_pretty(BufWriter::new(File::create(&args.report)?), &d)?;
+    if let Some(dy) = &dynamics {
+        println!("\ndynamics tier: {}", dy.verdict);
+    }
+    let mut report = serde_json::to_value(&d)?;
+    if let (Some(dy), Some(obj)) = (&dynamics, report.as_object_mut()) {
+        obj.insert("dynamics".into(), serde_json::to_value(dy)?);
+    }
+    serde_json::to_writer_pretty(BufWriter::new(File::create(&args.report)?), &report)?;
     let stem = args.report.with_extension("");
     let residuals = PathBuf::from(format!("{}_residuals.png", stem.display()));
     let shrink = PathBuf::from(format!("{}_gap.png", stem.display()));

@@ -16,10 +16,10 @@ use crate::recording::{RecordedFrame, RecordingHeader};
 use crate::world::{
     ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World, rotation_from_wxyz, wxyz,
 };
-use rapier3d::math::{Rotation, Vector};
 use crate::{NUM_JOINTS, default_joint_pos};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rapier3d::math::{Rotation, Vector};
 
 /// The dynamics model a rollout runs: the Go1 world with these changes. Defaults are the
 /// simulator's own (no actuator delay, the model file's feet, foot friction 0.8, no added mass).
@@ -563,7 +563,7 @@ fn record_rollout(
 /// a second, then steps in place (diagonal pairs lifting in turn every 0.6 s) with smooth
 /// random offsets on every joint (new every 0.24 s: +-0.05 rad on the hips, +-0.15 on thighs
 /// and calves), for `seconds`, recorded at 50 Hz with measurement noise (0.002 rad,
-/// 0.05 rad/s); the taxel maps are left empty.
+/// 0.05 rad/s); the taxel maps are the baseline sensor model's on the recorded object poses.
 pub fn generate_dynamics(
     truth: &DynamicsModel,
     seconds: f64,
@@ -639,6 +639,14 @@ pub fn generate_dynamics(
         mass_kg: 1.0,
         rate_hz: 50.0,
     };
+    // The taxel maps: the baseline sensor model (with its flips) on the recorded object poses,
+    // so that the sensor tier finds nothing to add on a dynamics recording.
+    let trace = super::sensor::WorldTrace::from_frames(&header, &frames)?;
+    let maps = super::sensor::SensorRenderer::new(super::sensor::SensorModel::baseline())?
+        .render(&trace, seed ^ 0x7ac7)?;
+    for (f, m) in frames.iter_mut().zip(maps) {
+        f.taxels = m;
+    }
     Ok((header, frames))
 }
 
