@@ -13,7 +13,8 @@
 //! `unexplained`, the fitted `model`, every step, rejected and partial candidates, the
 //! residuals; and, when every frame carries the dynamics fields `q`, `dq`, `q_target`,
 //! `gravity`, `base_lin_vel`, `base_ang_vel`, `foot_contact`, a `dynamics` section from short
-//! rollouts of the rapier world) and two figures beside it: `<stem>_residuals.png` (per-taxel disagreement before
+//! rollouts of the rapier world), `<stem>_env_config.json` (the fitted sensor model loaded into a
+//! `TransportEnv` configuration) and two figures beside it: `<stem>_residuals.png` (per-taxel disagreement before
 //! and after) and `<stem>_gap.png` (the held-out gap after each added effect, with the noise
 //! floor).
 
@@ -234,6 +235,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     serde_json::to_writer_pretty(BufWriter::new(File::create(&args.report)?), &report)?;
     let stem = args.report.with_extension("");
+    // The fitted sensor model as an environment configuration the simulator loads.
+    let mut env_config = locotouch_env::EnvConfig::default();
+    match d.model.apply_to(&mut env_config) {
+        Ok(()) => {
+            let path = PathBuf::from(format!("{}_env_config.json", stem.display()));
+            serde_json::to_writer_pretty(BufWriter::new(File::create(&path)?), &env_config)?;
+            println!(
+                "the fitted sensor model as a TransportEnv config: {}",
+                path.display()
+            );
+        }
+        Err(e) => println!("the fitted sensor model does not fit TransportEnv's chain: {e}"),
+    }
     let residuals = PathBuf::from(format!("{}_residuals.png", stem.display()));
     let shrink = PathBuf::from(format!("{}_gap.png", stem.display()));
     locotouch_examples::residual_maps(&residuals, &d, rows, cols)?;

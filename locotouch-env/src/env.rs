@@ -45,6 +45,25 @@ pub enum SkinContact {
     ManifoldPoints,
 }
 
+/// Defects of a real skin the simulated one can carry (what the discrepancy workflow fits:
+/// [`crate::discrepancy::SensorModel::apply_to`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensorDefects {
+    /// Rows (1-based, 1 = front) that always read 0.
+    pub dead_rows: Vec<usize>,
+    /// Columns (1-based, 1 = robot's left) that always read 0.
+    pub dead_columns: Vec<usize>,
+    /// Fraction of the largest force in a taxel's row and column that leaks into it.
+    pub crosstalk: f64,
+}
+
+impl SensorDefects {
+    fn is_empty(&self) -> bool {
+        self.dead_rows.is_empty() && self.dead_columns.is_empty() && self.crosstalk == 0.0
+    }
+}
+
 /// Which task the world poses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Task {
@@ -271,6 +290,10 @@ pub struct EnvConfig {
     pub taxel_model: TaxelModel,
     /// How the engine's skin contact becomes taxel forces. Default [`SkinContact::Patch`].
     pub skin_contact: SkinContact,
+    /// Expanded taxel footprint (x, y), m. Default (0.0183, 0.0175), the authors' box.
+    pub expanded_footprint_m: [f64; 2],
+    /// Defects of the skin (dead lines, crosstalk). Default none.
+    pub sensor_defects: SensorDefects,
     /// Sensor signal chain (noise, 40 Hz hold, latency).
     pub signal_chain: SignalChainConfig,
     /// Base-height target of the reward, m. Default 0.27.
@@ -299,6 +322,8 @@ impl Default for EnvConfig {
             danger: DangerLimits::default(),
             taxel_model: TaxelModel::Expanded,
             skin_contact: SkinContact::Patch,
+            expanded_footprint_m: [0.0183, 0.0175],
+            sensor_defects: SensorDefects::default(),
             signal_chain: SignalChainConfig::default(),
             base_height_target_m: 0.27,
             foot_contact_n: 1.0,
@@ -364,6 +389,8 @@ pub struct TransportEnv {
     replayer: Replayer,
     chain: SignalChain,
     forces: TaxelForces,
+    /// The chain's output with the dead lines cleared (used only with defects).
+    masked: TaxelMap,
     contacts: ContactReadout,
     skin_points: Vec<ContactPoint>,
     command: [f32; 3],
@@ -441,7 +468,44 @@ impl TransportEnv {
         let obs = ObservationBuilder::new(config.observation.clone(), rng.random())?;
         let gait_reward = GaitReward::new(config.gait.clone())
             .map_err(|e| EnvError::Model(format!("gait config: {e}")))?;
-        let tactile_model = TactileModel::go1(config.taxel_model);
+        let layout = locotouch_tactile::SensorLayout::go1_back();
+        let d = &config.sensor_defects;
+        if let Some(r) = d.dead_rows.iter().find(|r| **r == 0 || **r > layout.rows) {
+            return Err(EnvError::InvalidConfig {
+                name: "sensor_defects.dead_rows",
+                value: *r as f64,
+                reason: "rows are 1-based, within the grid",
+            });
+        }
+        if let Some(c) = d
+            .dead_columns
+            .iter()
+            .find(|c| **c == 0 || **c > layout.cols)
+        {
+            return Err(EnvError::InvalidConfig {
+                name: "sensor_defects.dead_columns",
+                value: *c as f64,
+                reason: "columns are 1-based, within the grid",
+            });
+        }
+        if !(0.0..=1.0).contains(&d.crosstalk) {
+            return Err(EnvError::InvalidConfig {
+                name: "sensor_defects.crosstalk",
+                value: d.crosstalk,
+                reason: "must be in [0, 1]",
+            });
+        }
+        let tactile_model = TactileModel::new(
+            layout,
+            locotouch_tactile::ModelConfig {
+                model: config.taxel_model,
+                expanded_size_x_m: config.expanded_footprint_m[0],
+                expanded_size_y_m: config.expanded_footprint_m[1],
+                threshold_n: config.signal_chain.threshold_n,
+                ..locotouch_tactile::ModelConfig::default()
+            },
+        )
+        .map_err(|e| EnvError::Model(format!("taxel model: {e}")))?;
         let layout = tactile_model.layout().clone();
         let chain = SignalChain::new(
             config.signal_chain.clone(),
@@ -465,6 +529,7 @@ impl TransportEnv {
             tactile_model,
             chain,
             forces,
+            masked: TaxelMap::zeros(17, 13),
             contacts: ContactReadout::default(),
             skin_points: Vec::new(),
             command: [0.0; 3],
@@ -533,6 +598,45 @@ impl TransportEnv {
     /// used from the next command draw on.
     pub fn apply_curriculum(&mut self, curriculum: &Curriculum) {
         self.curriculum.clone_from(curriculum);
+    }
+
+    /// Leaks the configured crosstalk fraction of each row's and column's largest force.
+    fn apply_crosstalk(&mut self) {
+        let eta = self.config.sensor_defects.crosstalk;
+        if eta == 0.0 {
+            return;
+        }
+        let cols = self.forces.cols();
+        let rows = self.forces.rows();
+        let f = self.forces.force_n_mut();
+        let row_max: Vec<f64> = f
+            .chunks(cols)
+            .map(|r| r.iter().copied().fold(0.0, f64::max))
+            .collect();
+        let col_max: Vec<f64> = (0..cols)
+            .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
+            .collect();
+        for r in 0..rows {
+            for c in 0..cols {
+                f[r * cols + c] += eta * row_max[r].max(col_max[c]);
+            }
+        }
+    }
+
+    /// The chain's output with the dead lines cleared, into `self.masked`.
+    fn mask_dead_lines(&mut self) {
+        self.masked.copy_from(self.chain.output());
+        let cols = self.masked.cols();
+        let d = &self.config.sensor_defects;
+        let bits = self.masked.bits_mut();
+        for &r in &d.dead_rows {
+            bits[(r - 1) * cols..r * cols].fill(false);
+        }
+        for &c in &d.dead_columns {
+            for row in bits.chunks_mut(cols) {
+                row[c - 1] = false;
+            }
+        }
     }
 
     /// Taxel forces of the skin contact now, from the last physics step.
@@ -635,7 +739,13 @@ impl TransportEnv {
 
     /// The latest tactile map the policy sees (after the signal chain).
     pub fn tactile_map(&self) -> &TaxelMap {
-        self.chain.output()
+        if self.config.sensor_defects.dead_rows.is_empty()
+            && self.config.sensor_defects.dead_columns.is_empty()
+        {
+            self.chain.output()
+        } else {
+            &self.masked
+        }
     }
 
     /// The noise-free per-taxel forces of the latest sensor reading (40 Hz), N.
@@ -853,8 +963,7 @@ impl TransportEnv {
 
     /// Writes the tactile group: the delayed binary map, twice (the authors' two channels).
     pub fn write_tactile(&self, out: &mut [f32]) -> Result<()> {
-        self.chain
-            .output()
+        self.tactile_map()
             .write_f32(2, out)
             .map_err(|e| EnvError::Model(format!("tactile: {e}")))
     }
@@ -895,10 +1004,16 @@ impl TransportEnv {
             if self.config.observations.tactile {
                 if self.chain.reading_due(self.world.time_s()) {
                     self.update_taxel_forces()?;
+                    if !self.config.sensor_defects.is_empty() {
+                        self.apply_crosstalk();
+                    }
                 }
                 self.chain
                     .step(self.world.time_s(), &self.forces)
                     .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;
+                if !self.config.sensor_defects.is_empty() {
+                    self.mask_dead_lines();
+                }
             }
         }
         if !self.world.is_finite() {

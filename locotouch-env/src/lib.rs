@@ -65,7 +65,8 @@ pub use action::{ActionMap, Joint, NUM_JOINTS, default_joint_pos, joint_index, s
 pub use batch::{BatchEnv, BatchStep};
 #[cfg(feature = "sim")]
 pub use env::{
-    EnvConfig, ObjectDistribution, ObjectKind, SkinContact, StepInfo, Task, TransportEnv,
+    EnvConfig, ObjectDistribution, ObjectKind, SensorDefects, SkinContact, StepInfo, Task,
+    TransportEnv,
 };
 pub use error::{EnvError, Result};
 pub use observation::{

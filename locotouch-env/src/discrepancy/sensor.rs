@@ -245,6 +245,46 @@ impl SensorModel {
     }
 }
 
+#[cfg(feature = "sim")]
+impl SensorModel {
+    /// Loads this model into a transport environment's configuration: footprint, threshold,
+    /// flips (each way), a fixed latency, no threshold scatter, and the defects (dead lines,
+    /// crosstalk). The environment's chain samples at its own rate. A row scan skew or a
+    /// hysteresis has no place in the environment's signal chain and is an error, not dropped.
+    pub fn apply_to(&self, config: &mut crate::EnvConfig) -> Result<()> {
+        let layout = SensorLayout::go1_back();
+        let m = self.clone().validated(layout.rows, layout.cols)?;
+        if m.row_scan_skew_s_per_row != 0.0 {
+            return Err(invalid(
+                "row_scan_skew_s_per_row",
+                m.row_scan_skew_s_per_row,
+                "TransportEnv's signal chain reads all rows at once",
+            ));
+        }
+        if m.hysteresis != 0.0 {
+            return Err(invalid(
+                "hysteresis",
+                m.hysteresis,
+                "TransportEnv's signal chain has a single threshold",
+            ));
+        }
+        config.expanded_footprint_m = [m.footprint_x_m, m.footprint_y_m];
+        let chain = &mut config.signal_chain;
+        chain.threshold_n = m.threshold_n;
+        chain.threshold_offset_n = 0.0;
+        chain.flip_on_prob = m.flip_rate;
+        chain.flip_off_prob = m.flip_rate;
+        chain.latency_min_s = m.latency_s;
+        chain.latency_max_s = m.latency_s;
+        config.sensor_defects = crate::SensorDefects {
+            dead_rows: m.dead_rows,
+            dead_columns: m.dead_columns,
+            crosstalk: m.crosstalk,
+        };
+        Ok(())
+    }
+}
+
 /// The world a recording saw: the object's pose in the base frame at each frame time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldTrace {
