@@ -29,6 +29,7 @@
 
 mod echo_robot;
 mod protocol;
+mod record;
 mod runtime;
 mod safety;
 mod udp;
@@ -39,6 +40,7 @@ pub use protocol::{
     MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
     from_wire_order, to_wire_order,
 };
+pub use record::{FOOT_CONTACT_RAW, RunRecorder, StepRecord, recorded_frame};
 pub use runtime::{Latest, LoopHandle, LoopInputs, LoopReport, Read, spawn_low_level};
 pub use safety::{Button, Fault, Mode, SafetyConfig, Supervisor, TickInput, TickOutput};
 pub use udp::{LinkError, LinkStats, UdpConfig, UdpLink};
