@@ -602,25 +602,13 @@ impl TransportEnv {
 
     /// Leaks the configured crosstalk fraction of each row's and column's largest force.
     fn apply_crosstalk(&mut self) {
-        let eta = self.config.sensor_defects.crosstalk;
-        if eta == 0.0 {
-            return;
-        }
-        let cols = self.forces.cols();
-        let rows = self.forces.rows();
-        let f = self.forces.force_n_mut();
-        let row_max: Vec<f64> = f
-            .chunks(cols)
-            .map(|r| r.iter().copied().fold(0.0, f64::max))
-            .collect();
-        let col_max: Vec<f64> = (0..cols)
-            .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
-            .collect();
-        for r in 0..rows {
-            for c in 0..cols {
-                f[r * cols + c] += eta * row_max[r].max(col_max[c]);
-            }
-        }
+        let (rows, cols) = (self.forces.rows(), self.forces.cols());
+        crate::discrepancy::add_crosstalk(
+            self.forces.force_n_mut(),
+            rows,
+            cols,
+            self.config.sensor_defects.crosstalk,
+        );
     }
 
     /// The chain's output with the dead lines cleared, into `self.masked`.

@@ -267,6 +267,18 @@ fn a_cylinder_on_the_back_presses_the_skin_with_its_weight() {
     );
 }
 
+/// A 0.05 m x 0.3 m cylinder spawned centred across the back, no yaw.
+fn centred_cylinder() -> locotouch_env::ObjectDistribution {
+    locotouch_env::ObjectDistribution {
+        radius_m: [0.05, 0.05],
+        length_m: [0.3, 0.3],
+        x_m: [0.0, 0.0],
+        y_m: [0.0, 0.0],
+        yaw_rad: [0.0, 0.0],
+        ..locotouch_env::ObjectDistribution::default()
+    }
+}
+
 /// Taxels pressed above `threshold_n` per sensor row (noise-free forces).
 fn pressed_per_row(env: &TransportEnv, threshold_n: f64) -> Vec<usize> {
     let f = env.taxel_forces().force_n();
@@ -277,15 +289,8 @@ fn pressed_per_row(env: &TransportEnv, threshold_n: f64) -> Vec<usize> {
 
 #[test]
 fn a_cylinder_across_the_back_presses_a_row_of_taxels_along_its_length() {
-    use locotouch_env::{ObjectDistribution, SkinContact};
-    let objects = ObjectDistribution {
-        radius_m: [0.05, 0.05],
-        length_m: [0.3, 0.3],
-        x_m: [0.0, 0.0],
-        y_m: [0.0, 0.0],
-        yaw_rad: [0.0, 0.0],
-        ..ObjectDistribution::default()
-    };
+    use locotouch_env::SkinContact;
+    let objects = centred_cylinder();
     let run = |skin_contact| {
         let config = EnvConfig {
             objects: objects.clone(),
@@ -392,16 +397,9 @@ fn a_simulated_episode_records_in_the_recording_format_and_reads_back() {
 
 #[test]
 fn a_fitted_sensor_model_loads_into_the_environment() {
+    use locotouch_env::SensorDefects;
     use locotouch_env::discrepancy::{SensorEffect, SensorModel};
-    use locotouch_env::{ObjectDistribution, SensorDefects};
-    let objects = ObjectDistribution {
-        radius_m: [0.05, 0.05],
-        length_m: [0.3, 0.3],
-        x_m: [0.0, 0.0],
-        y_m: [0.0, 0.0],
-        yaw_rad: [0.0, 0.0],
-        ..ObjectDistribution::default()
-    };
+    let objects = centred_cylinder();
     let fitted = SensorModel::baseline()
         .with(&SensorEffect::DeadRow { row: 9 })
         .with(&SensorEffect::Latency { seconds: 0.03 });

@@ -55,6 +55,7 @@ pub use dynamics::{
 };
 pub use fit::Agreement;
 
+pub(crate) use sensor::add_crosstalk;
 pub use sensor::{
     SensorEffect, SensorModel, SensorRenderer, WorldTrace, gap, generate_measured, scripted_trace,
 };

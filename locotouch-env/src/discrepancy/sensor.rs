@@ -481,20 +481,7 @@ impl SensorRenderer {
                         .copy_from_slice(&self.scratch.force_n()[r * cols..(r + 1) * cols]);
                 }
             }
-            if self.model.crosstalk > 0.0 {
-                let row_max: Vec<f64> = f
-                    .chunks(cols)
-                    .map(|row| row.iter().copied().fold(0.0, f64::max))
-                    .collect();
-                let col_max: Vec<f64> = (0..cols)
-                    .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
-                    .collect();
-                for r in 0..rows {
-                    for c in 0..cols {
-                        f[r * cols + c] += self.model.crosstalk * row_max[r].max(col_max[c]);
-                    }
-                }
-            }
+            add_crosstalk(&mut f, rows, cols, self.model.crosstalk);
             out.push(f);
         }
         Ok(out)
@@ -561,6 +548,26 @@ impl SensorRenderer {
         let mut maps = self.render_noise_free(trace)?;
         self.add_flips(&mut maps, seed);
         Ok(maps)
+    }
+}
+
+/// Matrix-wiring crosstalk on row-major forces: each taxel gains `fraction` of the largest force
+/// in its row or column (the larger of the two). Shared by the replay and `TransportEnv`.
+pub(crate) fn add_crosstalk(f: &mut [f64], rows: usize, cols: usize, fraction: f64) {
+    if fraction == 0.0 || f.len() != rows * cols {
+        return;
+    }
+    let row_max: Vec<f64> = f
+        .chunks(cols)
+        .map(|row| row.iter().copied().fold(0.0, f64::max))
+        .collect();
+    let col_max: Vec<f64> = (0..cols)
+        .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
+        .collect();
+    for r in 0..rows {
+        for c in 0..cols {
+            f[r * cols + c] += fraction * row_max[r].max(col_max[c]);
+        }
     }
 }
 
