@@ -291,7 +291,8 @@ fn frame_gaps(sim: &[TaxelMap], measured: &[TaxelMap], frames: &[usize]) -> Vec<
         .collect()
 }
 
-fn mean(v: &[f64]) -> f64 {
+/// Mean of `v` (0 when empty).
+pub(super) fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         0.0
     } else {

@@ -11,6 +11,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::diagnose::mean;
+
 use crate::error::{EnvError, Result};
 use crate::recording::{RecordedFrame, RecordingHeader};
 use crate::world::{
@@ -350,14 +352,6 @@ fn errors(
         .iter()
         .map(|&k| segment_error(&mut world, frames, k, steps))
         .collect()
-}
-
-fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
 }
 
 /// Diagnoses a recording with the dynamics fields against `baseline`.
