@@ -20,8 +20,8 @@ use crate::error::{EnvError, Result};
 use crate::observation::{ObjectFrame, ObservationBuilder, ObservationConfig, ProprioFrame};
 use crate::rewards::{self, DangerLimits, RewardWeights};
 use crate::world::{
-    ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, RobotState, World, rotation_from_wxyz,
-    wxyz,
+    ContactReadout, MotorCommand, ObjectShape, ObjectSpec, PhysicsConfig, RobotState, World,
+    rotation_from_wxyz, wxyz,
 };
 
 /// Number of logged reward terms (the rows of [`RewardWeights::named`]).
@@ -989,20 +989,7 @@ impl TransportEnv {
             if self.contacts.object_on_robot {
                 self.object_touched = true;
             }
-            if self.config.observations.tactile {
-                if self.chain.reading_due(self.world.time_s()) {
-                    self.update_taxel_forces()?;
-                    if !self.config.sensor_defects.is_empty() {
-                        self.apply_crosstalk();
-                    }
-                }
-                self.chain
-                    .step(self.world.time_s(), &self.forces)
-                    .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;
-                if !self.config.sensor_defects.is_empty() {
-                    self.mask_dead_lines();
-                }
-            }
+            self.sense_skin()?;
         }
         if !self.world.is_finite() {
             return Err(EnvError::Model(
@@ -1043,6 +1030,45 @@ impl TransportEnv {
             self.last_episode = Some(self.episode);
         }
         Ok(info)
+    }
+
+    /// Runs the tactile chain after a physics step (when tactile observations are on).
+    fn sense_skin(&mut self) -> Result<()> {
+        if self.config.observations.tactile {
+            if self.chain.reading_due(self.world.time_s()) {
+                self.update_taxel_forces()?;
+                if !self.config.sensor_defects.is_empty() {
+                    self.apply_crosstalk();
+                }
+            }
+            self.chain
+                .step(self.world.time_s(), &self.forces)
+                .map_err(|e| EnvError::Model(format!("tactile: {e}")))?;
+            if !self.config.sensor_defects.is_empty() {
+                self.mask_dead_lines();
+            }
+        }
+        Ok(())
+    }
+
+    /// One physics step driven by a low-level motor command per joint (gains included), as a
+    /// hardware-in-the-loop simulator needs: the world steps, the contacts are read and the
+    /// skin's signal chain runs; no rewards, commands, pushes or terminations. Read the
+    /// results with [`TransportEnv::world`], [`TransportEnv::contacts`] and
+    /// [`TransportEnv::tactile_map`].
+    pub fn step_motors(&mut self, commands: &[MotorCommand; NUM_JOINTS]) -> Result<()> {
+        self.world.step_motors(commands)?;
+        self.world.contacts_into(&mut self.contacts);
+        if self.contacts.object_on_robot {
+            self.object_touched = true;
+        }
+        self.sense_skin()?;
+        if !self.world.is_finite() {
+            return Err(EnvError::Model(
+                "the simulation produced a non-finite state".into(),
+            ));
+        }
+        Ok(())
     }
 
     fn evaluate(

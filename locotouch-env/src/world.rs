@@ -48,6 +48,30 @@ pub enum MotorModel {
     DcMotor,
 }
 
+/// One joint's motor command in the Go1's servo law (see [`World::step_motors`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MotorCommand {
+    /// Position target, rad.
+    pub q_rad: f32,
+    /// Velocity target, rad/s.
+    pub dq_rad_s: f32,
+    /// Position gain, N m / rad.
+    pub kp: f32,
+    /// Velocity gain, N m s / rad.
+    pub kd: f32,
+    /// Feed-forward torque, N m.
+    pub tau_ff_nm: f32,
+}
+
+impl MotorCommand {
+    /// True when every field is finite.
+    pub fn is_finite(&self) -> bool {
+        [self.q_rad, self.dq_rad_s, self.kp, self.kd, self.tau_ff_nm]
+            .iter()
+            .all(|v| v.is_finite())
+    }
+}
+
 /// Physics and actuation parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -886,8 +910,8 @@ impl World {
     }
 
     /// The PD torque for one joint under the configured motor model.
-    fn pd_torque(&self, j: &JointInfo, target: f32, q: f32, dq: f32) -> f32 {
-        let tau = self.config.kp * (target - q) - self.config.kd * dq;
+    fn motor_torque(&self, j: &JointInfo, c: &MotorCommand, q: f32, dq: f32) -> f32 {
+        let tau = c.tau_ff_nm + c.kp * (c.q_rad - q) + c.kd * (c.dq_rad_s - dq);
         let lim = j.torque_limit;
         match self.config.motor {
             MotorModel::Clip => tau.clamp(-lim, lim),
@@ -900,15 +924,11 @@ impl World {
         }
     }
 
-    /// One physics step with joint position targets (rad): explicit PD torques, then rapier.
+    /// One physics step with joint position targets (rad): explicit PD torques (the
+    /// configuration's gains, after the actuator delay), then rapier.
     pub fn step(&mut self, targets: &[f32; NUM_JOINTS]) -> Result<()> {
         if !targets.iter().all(|t| t.is_finite()) {
             return Err(cfg_err("joint targets", "must be finite"));
-        }
-        for h in &self.robot_bodies {
-            if let Some(rb) = self.state.bodies.get_mut(*h) {
-                rb.reset_torques(false);
-            }
         }
         let delay = self.actuator_delay_steps();
         let history = &mut self.state.target_history;
@@ -918,10 +938,44 @@ impl World {
         }
         // The target issued `delay` steps ago (the oldest known one until there is history).
         let applied = history.front().copied().unwrap_or(*targets);
-        for (k, target) in applied.iter().enumerate() {
+        let (kp, kd) = (self.config.kp, self.config.kd);
+        let commands = applied.map(|q_rad| MotorCommand {
+            q_rad,
+            kp,
+            kd,
+            ..MotorCommand::default()
+        });
+        self.step_with(&commands);
+        Ok(())
+    }
+
+    /// One physics step with a full motor command per joint, as a Go1 motor runs it
+    /// (`tau = tau_ff + kp (q - q_meas) + kd (dq - dq_meas)`, then the motor model's limits):
+    /// what a low-level controller sends, gains included. The actuator delay of
+    /// [`PhysicsConfig::actuator_latency_s`] applies to [`World::step`] only; a delay on this
+    /// path belongs to the link that carries the commands.
+    pub fn step_motors(&mut self, commands: &[MotorCommand; NUM_JOINTS]) -> Result<()> {
+        if let Some((k, _)) = commands.iter().enumerate().find(|(_, c)| !c.is_finite()) {
+            return Err(EnvError::InvalidConfig {
+                name: "motor command",
+                value: k as f64,
+                reason: "every field must be finite (value is the joint index)",
+            });
+        }
+        self.step_with(commands);
+        Ok(())
+    }
+
+    fn step_with(&mut self, commands: &[MotorCommand; NUM_JOINTS]) {
+        for h in &self.robot_bodies {
+            if let Some(rb) = self.state.bodies.get_mut(*h) {
+                rb.reset_torques(false);
+            }
+        }
+        for (k, c) in commands.iter().enumerate() {
             let j = self.joints[k];
             let (q, dq, axis) = self.joint_state(&j);
-            let tau = self.pd_torque(&j, *target, q, dq);
+            let tau = self.motor_torque(&j, c, q, dq);
             self.state.tau[k] = tau;
             self.state.bodies[j.child].add_torque(axis * tau, true);
             self.state.bodies[j.parent].add_torque(-axis * tau, true);
@@ -942,7 +996,6 @@ impl World {
             &(),
         );
         self.state.time_s += f64::from(self.config.dt_s);
-        Ok(())
     }
 
     fn actuator_delay_steps(&self) -> usize {

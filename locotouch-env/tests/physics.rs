@@ -432,3 +432,66 @@ fn a_fitted_sensor_model_loads_into_the_environment() {
     });
     assert!(skewed.apply_to(&mut EnvConfig::default()).is_err());
 }
+
+#[test]
+fn motor_commands_with_the_configured_gains_step_exactly_like_position_targets() {
+    use locotouch_env::world::MotorCommand;
+    let cfg = PhysicsConfig::default();
+    let (mut a, mut b) = (
+        World::go1(cfg.clone()).unwrap(),
+        World::go1(cfg.clone()).unwrap(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..200 {
+        let t: [f32; 12] =
+            std::array::from_fn(|k| default_joint_pos()[k] + rng.random_range(-0.3..0.3));
+        a.step(&t).unwrap();
+        b.step_motors(&t.map(|q_rad| MotorCommand {
+            q_rad,
+            kp: cfg.kp,
+            kd: cfg.kd,
+            ..MotorCommand::default()
+        }))
+        .unwrap();
+    }
+    assert_eq!(a.robot_state(), b.robot_state());
+    // A feed-forward torque alone turns the joint its way; gains come from the command.
+    let mut c = World::go1(cfg.clone()).unwrap();
+    let mut cmds = [MotorCommand::default(); 12];
+    cmds[0].tau_ff_nm = 2.0; // FR hip
+    for _ in 0..20 {
+        c.step_motors(&cmds).unwrap();
+    }
+    let s = c.robot_state();
+    assert!(s.dq[0] > 0.1 && (s.tau[0] - 2.0).abs() < 1e-6, "{:?}", s.dq);
+    cmds[3].kd = f32::NAN;
+    assert!(c.step_motors(&cmds).is_err(), "a NaN gain is refused");
+}
+
+#[test]
+fn a_hardware_in_the_loop_step_runs_the_skin() {
+    use locotouch_env::world::MotorCommand;
+    let mut env = TransportEnv::new(
+        EnvConfig {
+            objects: centred_cylinder(),
+            ..EnvConfig::default()
+        },
+        0,
+    )
+    .unwrap();
+    env.reset(None).unwrap();
+    let hold = default_joint_pos().map(|q_rad| MotorCommand {
+        q_rad,
+        kp: 40.0,
+        kd: 1.0,
+        ..MotorCommand::default()
+    });
+    for _ in 0..200 {
+        env.step_motors(&hold).unwrap();
+    }
+    assert!(env.contacts().object_on_robot);
+    assert!(
+        env.tactile_map().count_active() > 0,
+        "the skin reads the cylinder"
+    );
+}

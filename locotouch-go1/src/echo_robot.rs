@@ -32,7 +32,7 @@ impl EchoRobot {
         let (s, m, c) = (Arc::clone(&stop), Arc::clone(&mute), Arc::clone(&commands));
         let thread = std::thread::spawn(move || {
             let mut buf = [0u8; 2048];
-            let mut tick = 0u32;
+            let started = std::time::Instant::now();
             while !s.load(Ordering::Relaxed) {
                 let Ok((n, from)) = socket.recv_from(&mut buf) else {
                     continue;
@@ -47,9 +47,9 @@ impl EchoRobot {
                 if m.load(Ordering::Relaxed) {
                     continue;
                 }
-                tick = tick.wrapping_add(2);
+                // The controller's tick is a millisecond clock.
                 let mut state = LowState {
-                    tick,
+                    tick: started.elapsed().as_millis() as u32,
                     ..LowState::default()
                 };
                 state.imu.quaternion = [1.0, 0.0, 0.0, 0.0];

@@ -335,6 +335,25 @@ pub struct Imu {
     pub temperature: i8,
 }
 
+impl Imu {
+    /// Gravity's direction in the base frame (unit vector), from the IMU's orientation; straight
+    /// down when the quaternion is degenerate (norm below 0.5).
+    pub fn projected_gravity(&self) -> [f32; 3] {
+        let q = self.quaternion;
+        let norm = q.iter().map(|x| x * x).sum::<f32>().sqrt();
+        if norm.is_nan() || norm <= 0.5 || norm.is_infinite() {
+            return [0.0, 0.0, -1.0];
+        }
+        let [w, x, y, z] = q.map(|c| c / norm);
+        // R^T (0, 0, -1): minus the third row of R.
+        [
+            -2.0 * (x * z - w * y),
+            -2.0 * (y * z + w * x),
+            -(1.0 - 2.0 * (x * x + y * y)),
+        ]
+    }
+}
+
 /// A low-level state packet (the fields the deployment uses; the rest is kept raw).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct LowState {

@@ -32,22 +32,6 @@ pub struct StepRecord<'a> {
 /// roughly 0-1000 with an offset of a few tens in the air).
 pub const FOOT_CONTACT_RAW: i16 = 60;
 
-/// Rotates `v` by the inverse of the unit quaternion `q` (w, x, y, z).
-fn rotate_inverse(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
-    let [w, x, y, z] = q;
-    let (x, y, z) = (-x, -y, -z);
-    let t = [
-        2.0 * (y * v[2] - z * v[1]),
-        2.0 * (z * v[0] - x * v[2]),
-        2.0 * (x * v[1] - y * v[0]),
-    ];
-    [
-        v[0] + w * t[0] + (y * t[2] - z * t[1]),
-        v[1] + w * t[1] + (z * t[0] - x * t[2]),
-        v[2] + w * t[2] + (x * t[1] - y * t[0]),
-    ]
-}
-
 /// One frame of the recording format from a policy step: joints mapped to the environment's
 /// order, gravity from the IMU's orientation, the gyroscope as the base rate, foot contacts from
 /// the foot-force sensors. The base's linear velocity is not measured and stays absent.
@@ -56,13 +40,7 @@ pub fn recorded_frame(r: &StepRecord) -> RecordedFrame {
     let wire_dq: [f32; NUM_JOINTS] = std::array::from_fn(|k| r.state.motors[k].dq);
     let q = from_wire_order(&wire_q);
     let dq = from_wire_order(&wire_dq);
-    let quat = r.state.imu.quaternion;
-    let norm = quat.iter().map(|x| x * x).sum::<f32>().sqrt();
-    let gravity = if norm > 0.5 {
-        rotate_inverse(quat.map(|x| x / norm), [0.0, 0.0, -1.0])
-    } else {
-        [0.0, 0.0, -1.0]
-    };
+    let gravity = r.state.imu.projected_gravity();
     RecordedFrame {
         t_s: r.t_s,
         object_in_base: r

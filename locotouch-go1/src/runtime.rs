@@ -11,7 +11,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use locotouch_env::NUM_JOINTS;
+use locotouch_tactile::TaxelMap;
 
+use crate::protocol::LowState;
 use crate::safety::{Button, Fault, Mode, Supervisor, TickInput};
 use crate::udp::{LinkStats, UdpLink};
 
@@ -29,13 +31,13 @@ impl<T> Clone for Latest<T> {
     }
 }
 
-impl<T: Copy> Default for Latest<T> {
+impl<T: Clone> Default for Latest<T> {
     fn default() -> Self {
         Self::new()
     }
 }
 
-impl<T: Copy> Latest<T> {
+impl<T: Clone> Latest<T> {
     /// An empty slot.
     pub fn new() -> Self {
         Self {
@@ -56,14 +58,37 @@ impl<T: Copy> Latest<T> {
     /// The newest value with its time and sequence number, without blocking.
     pub fn try_read(&self) -> Read<T> {
         let value = match self.slot.try_lock() {
-            Ok(g) => *g,
-            Err(TryLockError::Poisoned(p)) => *p.into_inner(),
+            Ok(g) => g.clone(),
+            Err(TryLockError::Poisoned(p)) => p.into_inner().clone(),
             Err(TryLockError::WouldBlock) => return Read::Busy,
         };
         match value {
             Some((value, at, seq)) => Read::Value { value, at, seq },
             None => Read::Empty,
         }
+    }
+
+    /// When the newest value was published and its sequence number, without copying it
+    /// (the value part of the answer is `()`).
+    pub fn try_stamp(&self) -> Read<()> {
+        let stamp = match self.slot.try_lock() {
+            Ok(g) => g.as_ref().map(|s| (s.1, s.2)),
+            Err(TryLockError::Poisoned(p)) => p.into_inner().as_ref().map(|s| (s.1, s.2)),
+            Err(TryLockError::WouldBlock) => return Read::Busy,
+        };
+        match stamp {
+            Some((at, seq)) => Read::Value { value: (), at, seq },
+            None => Read::Empty,
+        }
+    }
+
+    /// The newest value, waiting for a writer if one holds the slot (for threads that may
+    /// block: the policy and the recorder, never the 500 Hz loop).
+    pub fn read(&self) -> Option<(T, Instant, u64)> {
+        self.slot
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone()
     }
 }
 
@@ -94,47 +119,209 @@ pub struct LoopReport {
     pub mean_jitter_s: f64,
     /// Largest deviation, s.
     pub max_jitter_s: f64,
+    /// Median deviation, s (10 us resolution).
+    pub p50_jitter_s: f64,
+    /// 99th percentile of the deviation, s (10 us resolution).
+    pub p99_jitter_s: f64,
     /// Ticks that started more than one period late.
     pub overruns: u64,
     /// The link's counters.
     pub link: LinkStats,
-    /// Every fault raised, with the tick it happened at.
-    pub faults: Vec<(u64, Fault)>,
+    /// Largest state latency seen (see [`StateClock`]), s.
+    pub max_state_latency_s: f64,
+    /// Every fault raised, with the tick it happened at and the time since the loop started, s.
+    pub faults: Vec<(u64, f64, Fault)>,
     /// The mode at the end.
     pub final_mode: Option<Mode>,
 }
 
-/// The slots the loop reads.
+/// The slots the loop reads (actions, buttons, tactile frames) and writes (the newest state,
+/// the mode). Clone it to hand the same slots to the other threads.
 #[derive(Debug, Clone, Default)]
-pub struct LoopInputs {
-    /// Raw policy actions (before the 0.25 scale).
+pub struct LoopSlots {
+    /// Raw policy actions (before the 0.25 scale), written by the policy thread.
     pub actions: Latest<[f32; NUM_JOINTS]>,
-    /// Gamepad presses.
+    /// Operator presses, written by the command thread.
     pub buttons: Latest<Button>,
-    /// Tactile frames (only their age matters here); `None` for a policy without touch.
-    pub tactile: Option<Latest<()>>,
+    /// Tactile maps, written by the tactile thread; `None` for a policy without touch (the
+    /// loop only reads their age).
+    pub tactile: Option<Latest<TaxelMap>>,
+    /// The newest LowState the loop accepted, for the policy thread.
+    pub state: Latest<LowState>,
+    /// The supervisor's mode after each tick, with the last fault (if any).
+    pub mode: Latest<(Mode, Option<Fault>)>,
+    /// The object's pose in the base frame `[x, y, z, qw, qx, qy, qz]` from motion capture,
+    /// if there is one (only recorded; the student does not see it).
+    pub object_in_base: Option<Latest<[f64; 7]>>,
+}
+
+/// How late the robot's states arrive, from its `tick` (ms) and the local arrival time.
+///
+/// The offset `arrival - tick` has a floor (the link's own latency); a state that arrives
+/// later than that floor has been delayed by the difference. The floor is the smallest offset
+/// seen, allowed to creep up by `drift_s_per_s` so that a slow drift between the two clocks is
+/// not read as delay. A delay present from the very first state cannot be seen this way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateClock {
+    drift_s_per_s: f64,
+    floor: Option<(f64, f64)>,
+    last_tick: Option<u32>,
+    ticks_s: f64,
+}
+
+impl StateClock {
+    /// A clock that tolerates `drift_s_per_s` of relative drift (5e-4 is 500 ppm).
+    pub fn new(drift_s_per_s: f64) -> Self {
+        Self {
+            drift_s_per_s,
+            floor: None,
+            last_tick: None,
+            ticks_s: 0.0,
+        }
+    }
+
+    /// Feeds a state with `tick` (ms) that arrived at `arrival_s` (local, s); returns its
+    /// latency above the floor, s.
+    pub fn observe(&mut self, tick: u32, arrival_s: f64) -> f64 {
+        // Unwrap the u32 millisecond counter into seconds.
+        if let Some(last) = self.last_tick {
+            self.ticks_s += f64::from(tick.wrapping_sub(last) as i32) * 1e-3;
+        }
+        self.last_tick = Some(tick);
+        let offset = arrival_s - self.ticks_s;
+        let floor = match self.floor {
+            None => offset,
+            Some((f, at)) => (f + self.drift_s_per_s * (arrival_s - at).max(0.0)).min(offset),
+        };
+        self.floor = Some((floor, arrival_s));
+        (offset - floor).max(0.0)
+    }
 }
 
 /// A running low-level loop.
 #[derive(Debug)]
 pub struct LoopHandle {
     stop: Arc<AtomicBool>,
-    thread: JoinHandle<LoopReport>,
+    thread: Option<JoinHandle<LoopReport>>,
+}
+
+impl Drop for LoopHandle {
+    /// A handle dropped without [`LoopHandle::stop`] (a panic unwinding) still ends its thread.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
 }
 
 impl LoopHandle {
     /// Stops the loop and returns its report.
-    pub fn stop(self) -> LoopReport {
+    pub fn stop(mut self) -> LoopReport {
         self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().unwrap_or_default()
+        self.thread
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default()
+    }
+
+    /// Whether the loop thread is still running.
+    pub fn is_running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }
 }
 
+/// Width of one bin of the jitter histogram, s.
+const JITTER_BIN_S: f64 = 10e-6;
+/// Bins of the jitter histogram (10 us each, up to 200 ms; later ones land in the last).
+const JITTER_BINS: usize = 20_000;
+
+/// Timing figures of a periodic loop, shared by the low-level and the policy loops.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Jitter {
+    pub ticks: u64,
+    pub sum_s: f64,
+    pub max_s: f64,
+    pub overruns: u64,
+    last: Option<Instant>,
+    /// Deviations in 10 us bins (allocated once, before the loop starts).
+    histogram: Vec<u32>,
+}
+
+impl Jitter {
+    /// A recorder with its histogram allocated.
+    pub fn new() -> Self {
+        Self {
+            histogram: vec![0; JITTER_BINS],
+            ..Self::default()
+        }
+    }
+
+    /// Records a tick that started at `at` for a loop of `period`.
+    pub fn tick(&mut self, at: Instant, period: Duration) {
+        if let Some(last) = self.last {
+            let dev = ((at - last).as_secs_f64() - period.as_secs_f64()).abs();
+            let bin = ((dev / JITTER_BIN_S) as usize).min(JITTER_BINS - 1);
+            if let Some(b) = self.histogram.get_mut(bin) {
+                *b += 1;
+            }
+            self.sum_s += dev;
+            self.max_s = self.max_s.max(dev);
+            if (at - last) > 2 * period {
+                self.overruns += 1;
+            }
+        }
+        self.last = Some(at);
+        self.ticks += 1;
+    }
+
+    /// The `q` quantile (0..1) of the absolute period deviation, s (upper edge of its bin).
+    pub fn quantile_s(&self, q: f64) -> f64 {
+        let total: u64 = self.histogram.iter().map(|&c| u64::from(c)).sum();
+        if total == 0 {
+            return 0.0;
+        }
+        let want = (q.clamp(0.0, 1.0) * total as f64).ceil().max(1.0) as u64;
+        let mut seen = 0u64;
+        for (k, &c) in self.histogram.iter().enumerate() {
+            seen += u64::from(c);
+            if seen >= want {
+                return (k + 1) as f64 * JITTER_BIN_S;
+            }
+        }
+        self.max_s
+    }
+
+    /// Mean absolute deviation of the period, s.
+    pub fn mean_s(&self) -> f64 {
+        if self.ticks > 1 {
+            self.sum_s / (self.ticks - 1) as f64
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Sleeps until `next`, then advances it by `period` (without bursts after falling behind).
+pub(crate) fn wait_for(next: &mut Instant, period: Duration) -> Instant {
+    let now = Instant::now();
+    if now < *next {
+        std::thread::sleep(*next - now);
+    }
+    let at = Instant::now();
+    *next += period;
+    if *next < at {
+        *next = at + period;
+    }
+    at
+}
+
 /// Starts the low-level loop at `period` (2 ms for the Go1's 500 Hz) on its own thread.
+///
+/// Each tick takes the newest LowState (draining the socket), measures its age and latency
+/// ([`StateClock`]), runs the [`Supervisor`] on the newest action, button and tactile age, and
+/// sends the command. It never waits for another thread.
 pub fn spawn_low_level(
     mut link: UdpLink,
     mut supervisor: Supervisor,
-    inputs: LoopInputs,
+    slots: LoopSlots,
     period: Duration,
 ) -> LoopHandle {
     let stop = Arc::new(AtomicBool::new(false));
@@ -143,86 +330,118 @@ pub fn spawn_low_level(
         let mut report = LoopReport::default();
         let start = Instant::now();
         let mut next = start + period;
-        let mut last_tick = start;
+        let mut jitter = Jitter::new();
+        let mut clock = StateClock::new(5e-4);
         let mut last_state_at = start;
+        let mut latency_s = 0.0f64;
         let (mut q, mut dq, mut tau) = (
             [0.0f32; NUM_JOINTS],
             [0.0f32; NUM_JOINTS],
             [0.0f32; NUM_JOINTS],
         );
         let (mut action_seq, mut button_seq) = (None, None);
-        let mut jitter_sum = 0.0;
         while !flag.load(Ordering::Relaxed) {
-            let now = Instant::now();
-            if now < next {
-                std::thread::sleep(next - now);
-            }
-            let tick_at = Instant::now();
-            let dev = (tick_at - last_tick).as_secs_f64() - period.as_secs_f64();
-            if report.ticks > 0 {
-                jitter_sum += dev.abs();
-                report.max_jitter_s = report.max_jitter_s.max(dev.abs());
-                if dev > period.as_secs_f64() {
-                    report.overruns += 1;
-                }
-            }
-            last_tick = tick_at;
-            next += period;
-            if next < tick_at {
-                next = tick_at + period; // fell behind: do not try to catch up in a burst
-            }
-            if let Ok(Some(state)) = link.recv() {
+            let tick_at = wait_for(&mut next, period);
+            jitter.tick(tick_at, period);
+            if let Ok(Some(state)) = link.recv_latest() {
                 last_state_at = Instant::now();
+                latency_s = clock.observe(state.tick, (last_state_at - start).as_secs_f64());
+                report.max_state_latency_s = report.max_state_latency_s.max(latency_s);
                 for i in 0..NUM_JOINTS {
                     q[i] = state.motors[i].q;
                     dq[i] = state.motors[i].dq;
                     tau[i] = state.motors[i].tau_est;
                 }
+                slots.state.publish(state);
             }
+            let now = Instant::now();
             let mut input = TickInput {
-                now_s: (tick_at - start).as_secs_f64(),
+                now_s: (now - start).as_secs_f64(),
                 q,
                 dq,
                 tau_est: tau,
-                state_age_s: (tick_at - last_state_at).as_secs_f64(),
+                state_age_s: (now - last_state_at).as_secs_f64() + latency_s,
                 ..TickInput::default()
             };
-            if let Read::Value { value: a, seq, .. } = inputs.actions.try_read()
-                && action_seq != Some(seq)
-            {
-                action_seq = Some(seq);
-                input.action = Some(a);
+            match slots.actions.try_read() {
+                Read::Value { value, at, seq } => {
+                    if action_seq != Some(seq) {
+                        action_seq = Some(seq);
+                        input.action = Some(value);
+                    }
+                    input.action_age_s = Some(now.saturating_duration_since(at).as_secs_f64());
+                }
+                Read::Empty => input.action_age_s = Some(f64::INFINITY),
+                Read::Busy => input.action_age_s = Some(0.0),
             }
-            if let Read::Value { value: b, seq, .. } = inputs.buttons.try_read()
+            if let Read::Value { value: b, seq, .. } = slots.buttons.try_read()
                 && button_seq != Some(seq)
             {
                 button_seq = Some(seq);
                 input.button = Some(b);
             }
-            if let Some(t) = &inputs.tactile {
-                input.tactile_age_s = Some(match t.try_read() {
-                    Read::Value { at, .. } => tick_at.saturating_duration_since(at).as_secs_f64(),
+            if let Some(t) = &slots.tactile {
+                input.tactile_age_s = Some(match t.try_stamp() {
+                    Read::Value { at, .. } => now.saturating_duration_since(at).as_secs_f64(),
                     Read::Empty => f64::INFINITY,
                     Read::Busy => 0.0, // being written right now: fresh
                 });
             }
             let out = supervisor.tick(&input);
             if let Some(f) = out.fault {
-                report.faults.push((report.ticks, f));
+                report.faults.push((report.ticks, input.now_s, f));
             }
+            slots
+                .mode
+                .publish((out.mode, out.fault.or(supervisor.last_fault())));
             // A command that cannot be encoded is refused by the link; the supervisor only
             // produces clamped finite targets, so this is a bug guard, not a control path.
             let _ = link.send(&out.cmd);
             report.final_mode = Some(out.mode);
             report.ticks += 1;
         }
-        report.mean_jitter_s = if report.ticks > 1 {
-            jitter_sum / (report.ticks - 1) as f64
-        } else {
-            0.0
-        };
+        report.mean_jitter_s = jitter.mean_s();
+        report.max_jitter_s = jitter.max_s;
+        report.p50_jitter_s = jitter.quantile_s(0.5);
+        report.p99_jitter_s = jitter.quantile_s(0.99);
+        report.overruns = jitter.overruns;
         report.link = link.stats();
         report
     });
-    LoopHandle { stop, thread }
+    LoopHandle {
+        stop,
+        thread: Some(thread),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_state_clock_sees_a_delay_that_starts_mid_stream_and_forgives_drift() {
+        let mut c = StateClock::new(5e-4);
+        // A steady stream, 2 ms apart, 0.3 ms of link latency.
+        let mut latency = 0.0;
+        for k in 0..500u32 {
+            latency = c.observe(2 * k, 10.0 + f64::from(2 * k) * 1e-3 + 0.0003);
+        }
+        assert!(latency < 1e-6, "{latency}");
+        // From now on every state arrives 80 ms late.
+        for k in 500..510u32 {
+            latency = c.observe(2 * k, 10.0 + f64::from(2 * k) * 1e-3 + 0.0803);
+        }
+        assert!((latency - 0.08).abs() < 1e-3, "{latency}");
+        // A robot clock 200 ppm slow over 100 s is drift, not delay.
+        let mut c = StateClock::new(5e-4);
+        for k in 0..50_000u32 {
+            let t = f64::from(2 * k) * 1e-3;
+            latency = c.observe(2 * k, t * (1.0 + 2e-4));
+        }
+        assert!(latency < 1e-3, "{latency}");
+        // The u32 millisecond counter wraps without a jump.
+        let mut c = StateClock::new(5e-4);
+        c.observe(u32::MAX - 1, 0.0);
+        assert!(c.observe(2, 0.004) < 1e-9);
+    }
 }

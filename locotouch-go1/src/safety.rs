@@ -52,6 +52,12 @@ pub enum Fault {
         /// Age of the last tactile frame, s.
         age_s: f64,
     },
+    /// No new policy action for this long in a policy mode, s (the policy thread stalled or
+    /// failed).
+    PolicyStale {
+        /// Age of the newest action (or time since the policy mode started), s.
+        age_s: f64,
+    },
     /// The SDK-style power protection tripped, W.
     PowerProtect {
         /// Estimated mechanical power, W.
@@ -82,6 +88,9 @@ pub struct SafetyConfig {
     pub state_timeout_s: f64,
     /// Oldest tactile frame the policy may act on, s. Default 0.1.
     pub tactile_timeout_s: f64,
+    /// Longest wait for a new policy action in a policy mode, s. Default 0.1 (five 50 Hz
+    /// periods).
+    pub action_timeout_s: f64,
     /// Stand-up and lie-down interpolation time, s. Default 2.
     pub interpolation_s: f64,
     /// Gains while standing up, lying down and standing. Default 200 / 2 (the authors' stand-up).
@@ -113,6 +122,7 @@ impl Default for SafetyConfig {
             max_action_rad: 1.8,
             state_timeout_s: 0.05,
             tactile_timeout_s: 0.1,
+            action_timeout_s: 0.1,
             interpolation_s: 2.0,
             stand_kp: 200.0,
             stand_kd: 2.0,
@@ -148,6 +158,9 @@ pub struct TickInput {
     pub button: Option<Button>,
     /// The newest policy action (raw, before the 0.25 scale), if one arrived.
     pub action: Option<[f32; NUM_JOINTS]>,
+    /// Age of the newest policy action, s (`None`: never checked, as in unit tests that feed
+    /// actions by hand; `Some(INFINITY)`: none yet).
+    pub action_age_s: Option<f64>,
 }
 
 /// What the supervisor decided.
@@ -170,6 +183,8 @@ pub struct Supervisor {
     started_s: f64,
     targets: [f32; NUM_JOINTS],
     power_counter: u32,
+    last_fault: Option<Fault>,
+    policy_since_s: f64,
 }
 
 impl Supervisor {
@@ -182,7 +197,15 @@ impl Supervisor {
             started_s: 0.0,
             targets: default_joint_pos(),
             power_counter: 0,
+            last_fault: None,
+            policy_since_s: 0.0,
         }
+    }
+
+    /// The fault that moved the robot to its current safe state (cleared when the operator
+    /// starts the policy again).
+    pub fn last_fault(&self) -> Option<Fault> {
+        self.last_fault
     }
 
     /// The current mode.
@@ -216,10 +239,14 @@ impl Supervisor {
         let c = self.config.clone();
         let mut fault = None;
         // State freshness and power protection apply in every mode.
+        // A fault that keeps the robot in damping is raised once, when it first moves there.
+        let damped = self.mode == Mode::Damping;
         if input.state_age_s > c.state_timeout_s {
-            fault = Some(Fault::StateTimeout {
-                age_s: input.state_age_s,
-            });
+            if !damped {
+                fault = Some(Fault::StateTimeout {
+                    age_s: input.state_age_s,
+                });
+            }
             self.mode = Mode::Damping;
         }
         let watts: f32 = input
@@ -234,12 +261,12 @@ impl Supervisor {
         } else {
             self.power_counter = self.power_counter.saturating_sub(1);
         }
-        if self.power_counter > c.power_trip_count && fault.is_none() {
+        if self.power_counter > c.power_trip_count && self.mode != Mode::Damping {
             fault = Some(Fault::PowerProtect { watts });
             self.mode = Mode::Damping;
         }
-        // Operator.
-        if fault.is_none() {
+        // Operator (not while the state is missing).
+        if fault.is_none() && input.state_age_s <= c.state_timeout_s {
             match (input.button, self.mode) {
                 (Some(Button::Down), _) => self.begin(Mode::LieDown, input),
                 (Some(Button::Up), _) => self.begin(Mode::StandUp, input),
@@ -250,6 +277,8 @@ impl Supervisor {
                     if self.mode == Mode::Stand {
                         // Entering policy mode: hold the standing pose until the first action.
                         self.targets = c.action_map.default_joint_pos;
+                        self.last_fault = None;
+                        self.policy_since_s = input.now_s;
                     }
                     self.mode = if b == Button::Left {
                         Mode::Policy
@@ -262,8 +291,13 @@ impl Supervisor {
         }
         // Policy checks.
         if fault.is_none() && matches!(self.mode, Mode::Policy | Mode::ZeroCommandPolicy) {
+            let action_age = input
+                .action_age_s
+                .map(|a| a.min(input.now_s - self.policy_since_s));
             if let Some(age) = input.tactile_age_s.filter(|&a| a > c.tactile_timeout_s) {
                 fault = Some(Fault::TactileStale { age_s: age });
+            } else if let Some(age) = action_age.filter(|&a| a > c.action_timeout_s) {
+                fault = Some(Fault::PolicyStale { age_s: age });
             } else if let Some(a) = input.action {
                 if a.iter().any(|v| !v.is_finite()) {
                     fault = Some(Fault::NonFiniteAction);
@@ -288,6 +322,9 @@ impl Supervisor {
             if fault.is_some() {
                 self.begin(Mode::StandUp, input);
             }
+        }
+        if fault.is_some() {
+            self.last_fault = fault;
         }
         let stand = c.action_map.default_joint_pos;
         let cmd = match self.mode {

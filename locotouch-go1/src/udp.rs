@@ -20,7 +20,15 @@ pub struct UdpConfig {
     pub recv_timeout: Duration,
     /// CRC form. Default [`CrcMode::Plain`].
     pub crc: CrcMode,
+    /// Drop states whose `tick` is not newer than the last accepted one (duplicated or
+    /// reordered datagrams, a frozen stream). After [`STALE_RESYNC`] older states in a row the
+    /// link accepts the new sequence (a restarted controller) and counts a resync; a repeated
+    /// tick is never followed. Default true.
+    pub reject_stale_ticks: bool,
 }
+
+/// Consecutive stale states after which the link follows a tick sequence that went backwards.
+pub const STALE_RESYNC: u32 = 50;
 
 impl Default for UdpConfig {
     fn default() -> Self {
@@ -29,6 +37,7 @@ impl Default for UdpConfig {
             local: SocketAddr::from(([0, 0, 0, 0], 8080)),
             recv_timeout: Duration::from_millis(2),
             crc: CrcMode::Plain,
+            reject_stale_ticks: true,
         }
     }
 }
@@ -64,6 +73,10 @@ pub struct LinkStats {
     pub rejected: u64,
     /// Datagrams from another address than the robot's.
     pub foreign: u64,
+    /// Valid states dropped because their tick was not newer (duplicated or reordered).
+    pub stale: u64,
+    /// Times the link followed a tick sequence that went backwards (see [`STALE_RESYNC`]).
+    pub resyncs: u64,
 }
 
 /// A UDP link to the Go1's low-level controller.
@@ -73,6 +86,8 @@ pub struct UdpLink {
     config: UdpConfig,
     stats: LinkStats,
     buf: Vec<u8>,
+    last_tick: Option<u32>,
+    stale_run: u32,
 }
 
 impl UdpLink {
@@ -93,6 +108,8 @@ impl UdpLink {
             config,
             stats: LinkStats::default(),
             buf: vec![0; 2048],
+            last_tick: None,
+            stale_run: 0,
         })
     }
 
@@ -128,10 +145,11 @@ impl UdpLink {
                         self.stats.foreign += 1;
                     } else if n == LOW_STATE_LEN {
                         match LowState::decode(&self.buf[..n], self.config.crc) {
-                            Ok(s) => {
+                            Ok(s) if self.accept_tick(s.tick) => {
                                 self.stats.received += 1;
                                 return Ok(Some(s));
                             }
+                            Ok(_) => self.stats.stale += 1,
                             Err(_) => self.stats.rejected += 1,
                         }
                     } else {
@@ -160,6 +178,59 @@ impl UdpLink {
                 return Ok(None);
             }
         }
+    }
+
+    /// Whether a state with `tick` is newer than the last one accepted (wrapping u32 order).
+    fn accept_tick(&mut self, tick: u32) -> bool {
+        let (newer, repeated) = match self.last_tick {
+            None => (true, false),
+            Some(last) => ((tick.wrapping_sub(last) as i32) > 0, tick == last),
+        };
+        if !self.config.reject_stale_ticks || newer {
+            self.last_tick = Some(tick);
+            self.stale_run = 0;
+            return true;
+        }
+        // A repeated tick is a frozen or replayed stream: never followed.
+        if repeated {
+            return false;
+        }
+        self.stale_run += 1;
+        if self.stale_run > STALE_RESYNC {
+            self.stats.resyncs += 1;
+            self.last_tick = Some(tick);
+            self.stale_run = 0;
+            return true;
+        }
+        false
+    }
+
+    /// Waits up to the receive timeout for a valid state like [`UdpLink::recv`], then takes
+    /// whatever else is already queued without waiting, and returns the newest: a loop that
+    /// fell behind catches up in one tick instead of acting on old states.
+    pub fn recv_latest(&mut self) -> Result<Option<LowState>, LinkError> {
+        let Some(mut newest) = self.recv()? else {
+            return Ok(None);
+        };
+        let io = |context| move |source| LinkError::Io { context, source };
+        self.socket
+            .set_nonblocking(true)
+            .map_err(io("switching to non-blocking reads"))?;
+        let timeouts = self.stats.timeouts;
+        let drained = loop {
+            match self.recv() {
+                Ok(Some(s)) => newest = s,
+                Ok(None) => break Ok(()),
+                Err(e) => break Err(e),
+            }
+        };
+        // The empty queue is not a timeout.
+        self.stats.timeouts = timeouts;
+        self.socket
+            .set_nonblocking(false)
+            .map_err(io("switching back to blocking reads"))?;
+        drained?;
+        Ok(Some(newest))
     }
 
     /// What the link has seen.

@@ -7,7 +7,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use locotouch_go1::{
-    Button, CrcMode, EchoRobot, Fault, LoopInputs, Mode, SafetyConfig, Supervisor, UdpConfig,
+    Button, CrcMode, EchoRobot, Fault, LoopSlots, Mode, SafetyConfig, Supervisor, UdpConfig,
     UdpLink, spawn_low_level,
 };
 
@@ -17,6 +17,7 @@ fn link_to(robot: &EchoRobot) -> UdpLink {
         local: SocketAddr::from(([127, 0, 0, 1], 0)),
         recv_timeout: Duration::from_micros(300),
         crc: CrcMode::Plain,
+        ..UdpConfig::default()
     })
     .unwrap()
 }
@@ -24,11 +25,13 @@ fn link_to(robot: &EchoRobot) -> UdpLink {
 #[test]
 fn the_loop_stands_the_robot_up_and_runs_the_policy() {
     let robot = EchoRobot::start(CrcMode::Plain).unwrap();
-    let inputs = LoopInputs::default();
+    let inputs = LoopSlots::default();
     let handle = spawn_low_level(
         link_to(&robot),
         Supervisor::new(SafetyConfig {
             interpolation_s: 0.1,
+            // This shared machine stalls for up to ~100 ms now and then.
+            state_timeout_s: 0.3,
             ..SafetyConfig::default()
         }),
         inputs.clone(),
@@ -57,7 +60,7 @@ fn the_loop_stands_the_robot_up_and_runs_the_policy() {
 #[test]
 fn a_dead_state_stream_ends_in_damping_with_the_reason() {
     let robot = EchoRobot::start(CrcMode::Plain).unwrap();
-    let inputs = LoopInputs::default();
+    let inputs = LoopSlots::default();
     let handle = spawn_low_level(
         link_to(&robot),
         Supervisor::new(SafetyConfig {
@@ -78,7 +81,7 @@ fn a_dead_state_stream_ends_in_damping_with_the_reason() {
         report
             .faults
             .iter()
-            .any(|(_, f)| matches!(f, Fault::StateTimeout { .. })),
+            .any(|(_, _, f)| matches!(f, Fault::StateTimeout { .. })),
         "{:?}",
         report.faults
     );

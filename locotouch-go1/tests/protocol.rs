@@ -173,3 +173,38 @@ proptest! {
         let _ = LowState::decode(&state, CrcMode::Plain);
     }
 }
+
+proptest! {
+    #[test]
+    fn every_other_decoder_survives_arbitrary_bytes(
+        bytes in prop::collection::vec(any::<u8>(), 0..600),
+        event in prop::array::uniform8(any::<u8>()),
+    ) {
+        // The Unitree remote inside a LowState, a Linux joystick event, a tactile frame.
+        if let Some(r) = locotouch_go1::RemoteState::decode(&bytes) {
+            prop_assert!(r.lx.is_finite() && r.ly.is_finite() && r.rx.is_finite());
+            let _ = r.dpad();
+        }
+        let e = locotouch_go1::JsEvent::decode(&event);
+        prop_assert_eq!(e.number, event[7]);
+        let _ = locotouch_tactile::decode_frame(&bytes, 17, 13);
+        let _ = locotouch_tactile::decode_frame(&bytes, 0, 0);
+    }
+
+    #[test]
+    fn a_state_with_a_valid_crc_decodes_whatever_its_fields(
+        state in prop::collection::vec(any::<u8>(), LOW_STATE_LEN..=LOW_STATE_LEN),
+    ) {
+        let mut state = state;
+        state[0] = 0xFE; state[1] = 0xEF; state[2] = 0xFF;
+        let c = crc32_words(&state, 200).to_le_bytes();
+        state[803..807].copy_from_slice(&c);
+        let s = LowState::decode(&state, CrcMode::Plain);
+        prop_assert!(s.is_ok(), "{:?}", s.err());
+        let s = s.unwrap();
+        let g = s.imu.projected_gravity();
+        // Gravity from any quaternion is a unit vector or the default, never NaN.
+        prop_assert!(g.iter().all(|v| v.is_finite()));
+        let _ = locotouch_go1::RemoteState::decode(&s.wireless_remote);
+    }
+}

@@ -140,3 +140,63 @@ fn a_missed_state_or_too_much_power_damps_the_motors() {
     assert!(matches!(out.fault, Some(Fault::PowerProtect { .. })));
     assert_eq!(out.mode, Mode::Damping);
 }
+
+#[test]
+fn a_policy_that_stops_acting_returns_to_standing_after_the_action_timeout() {
+    let mut sup = in_policy();
+    // The newest action is fresh, then ages past 0.1 s.
+    let mut i = at(3.1, default_joint_pos());
+    i.action_age_s = Some(0.02);
+    assert_eq!(sup.tick(&i).fault, None);
+    let mut i = at(3.3, default_joint_pos());
+    i.action_age_s = Some(0.15);
+    let out = sup.tick(&i);
+    assert!(
+        matches!(out.fault, Some(Fault::PolicyStale { age_s }) if (age_s - 0.15).abs() < 1e-9),
+        "{:?}",
+        out.fault
+    );
+    assert_eq!(out.mode, Mode::StandUp);
+    assert_eq!(sup.last_fault(), out.fault);
+}
+
+#[test]
+fn entering_the_policy_grants_the_first_action_its_timeout() {
+    let mut sup = Supervisor::new(SafetyConfig::default());
+    standing(&mut sup);
+    // An action from an earlier policy session, seconds old: not a fault right at entry.
+    let mut i = at(2.6, default_joint_pos());
+    i.button = Some(Button::Left);
+    i.action_age_s = Some(5.0);
+    assert_eq!(sup.tick(&i).fault, None);
+    let mut i = at(2.65, default_joint_pos());
+    i.action_age_s = Some(5.05);
+    assert_eq!(sup.tick(&i).fault, None, "0.05 s into the policy");
+    let mut i = at(2.75, default_joint_pos());
+    i.action_age_s = Some(5.15);
+    assert!(matches!(
+        sup.tick(&i).fault,
+        Some(Fault::PolicyStale { .. })
+    ));
+}
+
+#[test]
+fn a_lasting_state_loss_is_one_fault_and_the_operator_cannot_stand_up_blind() {
+    let mut sup = in_policy();
+    let mut faults = 0;
+    for k in 0..50 {
+        let mut i = at(3.1 + 0.002 * f64::from(k), default_joint_pos());
+        i.state_age_s = 0.06 + 0.002 * f64::from(k);
+        if k == 25 {
+            i.button = Some(Button::Up);
+        }
+        let out = sup.tick(&i);
+        faults += usize::from(out.fault.is_some());
+        assert_eq!(out.mode, Mode::Damping);
+    }
+    assert_eq!(faults, 1);
+    // States again: the operator stands it up.
+    let mut i = at(3.3, default_joint_pos());
+    i.button = Some(Button::Up);
+    assert_eq!(sup.tick(&i).mode, Mode::StandUp);
+}

@@ -5,7 +5,7 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
 
-use locotouch_go1::{CrcMode, LowCmd, LowState, UdpConfig, UdpLink};
+use locotouch_go1::{CrcMode, LowCmd, LowState, STALE_RESYNC, UdpConfig, UdpLink};
 
 #[test]
 fn commands_reach_the_robot_and_states_come_back_and_garbage_is_counted() {
@@ -19,6 +19,7 @@ fn commands_reach_the_robot_and_states_come_back_and_garbage_is_counted() {
         local: SocketAddr::from(([127, 0, 0, 1], 0)),
         recv_timeout: Duration::from_millis(200),
         crc: CrcMode::Plain,
+        ..UdpConfig::default()
     };
     let mut link = UdpLink::open(cfg).unwrap();
     let me = link.local_addr().unwrap();
@@ -50,4 +51,58 @@ fn commands_reach_the_robot_and_states_come_back_and_garbage_is_counted() {
     q[3] = f32::NAN;
     assert!(link.send(&LowCmd::position(&q, 25.0, 0.5)).is_err());
     assert_eq!(link.stats().sent, 1);
+}
+
+#[test]
+fn duplicated_reordered_and_frozen_states_are_dropped_and_a_restart_is_followed() {
+    let robot = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut link = UdpLink::open(UdpConfig {
+        robot: robot.local_addr().unwrap(),
+        local: SocketAddr::from(([127, 0, 0, 1], 0)),
+        recv_timeout: Duration::from_millis(100),
+        ..UdpConfig::default()
+    })
+    .unwrap();
+    let me = link.local_addr().unwrap();
+    let send = |tick: u32| {
+        let s = LowState {
+            tick,
+            ..LowState::default()
+        };
+        robot.send_to(&s.encode(CrcMode::Plain), me).unwrap();
+    };
+    // 10, 12, 12 (duplicate), 11 (late), 14: the link yields 10, 12, 14.
+    for t in [10, 12, 12, 11, 14] {
+        send(t);
+    }
+    let mut got = Vec::new();
+    while let Some(s) = link.recv().unwrap() {
+        got.push(s.tick);
+    }
+    assert_eq!(got, vec![10, 12, 14]);
+    assert_eq!(link.stats().stale, 2);
+    // A frozen stream (the same state again and again) is never followed.
+    for _ in 0..(STALE_RESYNC + 10) {
+        send(14);
+    }
+    assert!(link.recv().unwrap().is_none());
+    // A restarted controller (ticks from 0 again) is followed after STALE_RESYNC states.
+    send(1000);
+    assert_eq!(link.recv().unwrap().map(|s| s.tick), Some(1000));
+    for t in 0..(STALE_RESYNC + 5) {
+        send(2 * t);
+    }
+    let mut after = Vec::new();
+    while let Some(s) = link.recv().unwrap() {
+        after.push(s.tick);
+    }
+    assert_eq!(link.stats().resyncs, 1);
+    assert_eq!(after.first(), Some(&(2 * STALE_RESYNC)));
+    assert_eq!(after.len(), 5);
+    // recv_latest takes the newest of what is queued.
+    for t in [200, 202, 204] {
+        send(t);
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    assert_eq!(link.recv_latest().unwrap().map(|s| s.tick), Some(204));
 }

@@ -94,6 +94,36 @@ fn the_pure_cores_and_the_policy_do_not_depend_on_a_physics_engine() {
 }
 
 #[test]
+fn the_driver_reaches_the_simulator_only_through_its_sim_feature() {
+    let man = manifest(&root().join("locotouch-go1/Cargo.toml"));
+    let env = man
+        .get("dependencies")
+        .and_then(|d| d.get("locotouch-env"))
+        .expect("locotouch-go1 depends on locotouch-env for the task's types");
+    let features = env
+        .get("features")
+        .and_then(toml::Value::as_array)
+        .map(|a| a.iter().filter_map(toml::Value::as_str).collect::<Vec<_>>())
+        .unwrap_or_default();
+    assert!(
+        !features.contains(&"sim"),
+        "the driver must not pull the simulator by default: {features:?}"
+    );
+    let deps = man.get("dependencies").and_then(toml::Value::as_table);
+    assert!(
+        deps.is_some_and(|d| d.keys().all(|k| !k.starts_with("rapier"))),
+        "the driver must not depend on a physics engine"
+    );
+    let sim = man
+        .get("features")
+        .and_then(|f| f.get("sim"))
+        .and_then(toml::Value::as_array)
+        .expect("a `sim` feature");
+    assert_eq!(sim.len(), 1);
+    assert_eq!(sim[0].as_str(), Some("locotouch-env/sim"));
+}
+
+#[test]
 fn readme_and_architecture_name_every_crate() {
     let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
     let arch = std::fs::read_to_string(root().join("ARCHITECTURE.md")).expect("ARCHITECTURE.md");

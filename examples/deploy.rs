@@ -1,0 +1,388 @@
+//! Deploys a policy on a Go1: the 500 Hz low-level loop, the 50 Hz policy, tactile acquisition
+//! and the operator, as on the authors' robot, without ROS or Python.
+//!
+//! ```sh
+//! # The whole stack against the simulated Go1 on 127.0.0.1 (rapier world, object on the back,
+//! # simulated skin), driven by a script: stand up, policy, walk forward, lie down.
+//! cargo run --release --example deploy -- --robot sim
+//! # Record the run for the discrepancy workflow, with a trained student:
+//! cargo run --release --example deploy -- --robot sim --checkpoint student.safetensors \
+//!     --record run.jsonl
+//! # A real Go1 (low-level mode entered on the remote; the robot hung up for the first try):
+//! cargo run --release --example deploy -- --robot udp://192.168.123.10:8007 \
+//!     --checkpoint student.safetensors --tactile /dev/ttyUSB0 --operator remote
+//! ```
+//!
+//! Operators: `script` (the simulated robot's default), `remote` (the Unitree remote, read from
+//! the robot's state), `joystick:/dev/input/js0` (a DualSense or Xbox pad), `keyboard` (keys on
+//! standard input: `i` stand up, `k` lie down, `j` policy, `l` zero-command policy, `w a s d
+//! q e` to steer, `x` to stop). Without `--checkpoint` the simulated robot runs a freshly
+//! initialised (untrained) student: the stack runs end to end, the robot does not walk; a real
+//! robot refuses to run without a checkpoint.
+//!
+//! Prints each thread's timing (rate, jitter, deadline misses), the link's counters, every
+//! fault with its time, and the final mode; `--report` writes the same as JSON.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use locotouch_go1::{
+    Button, Controller, CrcMode, DeployConfig, DeployParts, DeployReport, Deployment, Keyboard,
+    Latest, LinuxJoystick, LowState, OperatorInput, OperatorSource, ScriptedOperator, SerialSensor,
+    SimGo1, SimGo1Config, StudentController, TactileSource, UdpLink, UnitreeRemote,
+    load_controller, recorder,
+};
+use locotouch_policy::{Student, StudentConfig};
+use locotouch_tactile::ObjectShape;
+
+#[derive(Parser, Debug)]
+#[command(about = "Run the LocoTouch deployment stack on a simulated or a real Go1")]
+struct Args {
+    /// `sim` (the simulated Go1 on loopback) or `udp://HOST:PORT` (a real one).
+    #[arg(long, default_value = "sim")]
+    robot: String,
+    /// The policy checkpoint (a student, or a proprioceptive actor-critic).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Tactile source: `sim`, a serial device (`/dev/ttyUSB0`), or `none`. Default: `sim` on
+    /// the simulated robot, `/dev/ttyUSB0` on a real one (when the policy takes touch).
+    #[arg(long)]
+    tactile: Option<String>,
+    /// Operator: `script`, `remote`, `keyboard` or `joystick:PATH`. Default: `script` on the
+    /// simulated robot, `remote` on a real one.
+    #[arg(long)]
+    operator: Option<String>,
+    /// How long to run, s (0: until the process is stopped).
+    #[arg(long, default_value_t = 12.0)]
+    seconds: f64,
+    /// Record every policy step here (recording format v1, JSON Lines).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Write the reports as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Deployment configuration (JSON of `DeployConfig`; unknown fields are refused).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The CRC form the robot's firmware expects: `plain` or `encrypted`.
+    #[arg(long, default_value = "plain")]
+    crc: String,
+    /// Seed of the simulated scene and of the untrained student.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn main() {
+    if let Err(e) = run(Args::parse()) {
+        eprintln!("deploy: {e}");
+        std::process::exit(1);
+    }
+}
+
+type BoxError = Box<dyn std::error::Error>;
+
+fn operator(
+    name: &str,
+    seconds: f64,
+    stand_s: f64,
+    state: &Latest<LowState>,
+) -> Result<Box<dyn OperatorSource>, BoxError> {
+    Ok(match name {
+        "script" => Box::new(sim_script(seconds, stand_s)),
+        "remote" => Box::new(UnitreeRemote::new(state.clone())),
+        "keyboard" => {
+            eprintln!(
+                "keys (then Enter): i stand up, k lie down, j policy, l zero-command policy, \
+                 w/s a/d q/e steer, x stop"
+            );
+            Box::new(Keyboard::stdin())
+        }
+        other => match other.strip_prefix("joystick:") {
+            Some(path) => Box::new(LinuxJoystick::open(
+                std::path::Path::new(path),
+                Default::default(),
+            )?),
+            None => {
+                return Err(format!(
+                    "unknown operator {other:?}: script, remote, keyboard or joystick:PATH"
+                )
+                .into());
+            }
+        },
+    })
+}
+
+/// The simulated robot's operator: stand up at 0.5 s, zero-command policy once standing, the
+/// policy a second later, the left stick half forward, released, then lie down before the end.
+fn sim_script(seconds: f64, stand_s: f64) -> ScriptedOperator {
+    let end = if seconds > 0.0 { seconds } else { 3600.0 };
+    let press = |b| OperatorInput {
+        dpad: Some(b),
+        ..OperatorInput::default()
+    };
+    let idle = OperatorInput::default();
+    let zero_policy_at = 0.5 + stand_s + 0.5;
+    let walk_from = zero_policy_at + 1.5;
+    let lie_at = (end - stand_s - 0.5).max(walk_from + 0.5);
+    let walk_to = lie_at - 0.5;
+    ScriptedOperator::new(vec![
+        (0.0, idle),
+        (0.5, press(Button::Up)),
+        (0.6, idle),
+        (zero_policy_at, press(Button::Right)),
+        (zero_policy_at + 0.1, idle),
+        (zero_policy_at + 1.0, press(Button::Left)),
+        (zero_policy_at + 1.1, idle),
+        (
+            walk_from,
+            OperatorInput {
+                left: [0.0, 0.5],
+                ..idle
+            },
+        ),
+        (walk_to, idle),
+        (lie_at, press(Button::Down)),
+        (lie_at + 0.1, idle),
+    ])
+}
+
+fn run(args: Args) -> Result<(), BoxError> {
+    let mut config: DeployConfig = match &args.config {
+        Some(p) => serde_json::from_str(&std::fs::read_to_string(p)?)
+            .map_err(|e| format!("{}: {e}", p.display()))?,
+        None => DeployConfig::default(),
+    };
+    config.udp.crc = match args.crc.as_str() {
+        "plain" => CrcMode::Plain,
+        "encrypted" => CrcMode::Encrypted,
+        other => return Err(format!("unknown crc {other:?}: plain or encrypted").into()),
+    };
+    let sim = args.robot == "sim";
+    if sim && args.config.is_none() {
+        // The simulated robot shares this machine with the deployment: when the machine stalls
+        // (shared virtual machines do, for 40-100 ms), the states stop because the simulation
+        // stopped, not because a link failed. The robot's limits stay the default elsewhere.
+        let s = &mut config.safety;
+        (s.state_timeout_s, s.tactile_timeout_s, s.action_timeout_s) = (0.3, 0.3, 0.3);
+        eprintln!(
+            "simulated robot: state, tactile and action timeouts relaxed to 0.3 s \
+             (the robot's: 0.05 / 0.1 / 0.1; --config to set them)"
+        );
+    }
+    let sim_robot = if sim {
+        let robot = SimGo1::start(SimGo1Config {
+            seed: args.seed,
+            crc: config.udp.crc,
+            ..SimGo1Config::default()
+        })?;
+        config.udp.robot = robot.addr();
+        config.udp.local = SocketAddr::from(([127, 0, 0, 1], 0));
+        Some(robot)
+    } else {
+        let addr = args
+            .robot
+            .strip_prefix("udp://")
+            .ok_or_else(|| format!("--robot {:?}: sim or udp://HOST:PORT", args.robot))?;
+        config.udp.robot = addr.parse().map_err(|e| format!("--robot {addr:?}: {e}"))?;
+        None
+    };
+    let proprio_dim = 6 * locotouch_env::PROPRIO_FRAME;
+    let controller: Box<dyn Controller> = match &args.checkpoint {
+        Some(p) => load_controller(p, proprio_dim)?,
+        None if sim => {
+            eprintln!(
+                "no --checkpoint: an untrained student (seed {}) drives the simulated robot",
+                args.seed
+            );
+            Box::new(StudentController::new(Student::new(StudentConfig {
+                seed: args.seed,
+                ..StudentConfig::default()
+            })?)?)
+        }
+        None => return Err("a real robot needs a trained policy: pass --checkpoint".into()),
+    };
+    let tactile_name = args.tactile.clone().unwrap_or_else(|| {
+        if controller.tactile_dim() == 0 {
+            "none".into()
+        } else if sim {
+            "sim".into()
+        } else {
+            "/dev/ttyUSB0".into()
+        }
+    });
+    let tactile: Option<Box<dyn TactileSource>> = match (tactile_name.as_str(), &sim_robot) {
+        ("none", _) => None,
+        ("sim", Some(robot)) => Some(Box::new(robot.tactile_source())),
+        ("sim", None) => return Err("--tactile sim needs --robot sim".into()),
+        (path, _) => Some(Box::new(SerialSensor::open(path)?)),
+    };
+    let link = UdpLink::open(config.udp.clone())?;
+    let rate_hz = 1.0 / config.policy.period_s;
+    let recorder = match &args.record {
+        Some(path) => {
+            let header = sim_robot
+                .as_ref()
+                .and_then(|r| r.recording_header(rate_hz))
+                .unwrap_or(locotouch_env::recording::RecordingHeader {
+                    sensor: "go1_back_17x13".into(),
+                    object: ObjectShape::Cylinder {
+                        radius_m: 0.05,
+                        length_m: 0.3,
+                    },
+                    mass_kg: 1.0,
+                    rate_hz,
+                });
+            let file = std::fs::File::create(path)
+                .map_err(|e| format!("creating {}: {e}", path.display()))?;
+            Some(recorder(Box::new(std::io::BufWriter::new(file)), &header)?)
+        }
+        None => None,
+    };
+    // The remote's bytes come inside the states the low-level loop publishes.
+    let state = Latest::new();
+    let operator_name = args
+        .operator
+        .clone()
+        .unwrap_or_else(|| if sim { "script" } else { "remote" }.into());
+    let operator = operator(
+        &operator_name,
+        args.seconds,
+        config.safety.interpolation_s,
+        &state,
+    )?;
+    let parts = DeployParts {
+        recorder,
+        mocap: sim_robot.as_ref().map(SimGo1::mocap),
+        state: Some(state),
+        ..DeployParts::new(controller, tactile, operator)
+    };
+    let deployment = Deployment::start_on(link, config, parts)?;
+    println!(
+        "deploying on {} (operator {operator_name}, tactile {tactile_name})",
+        args.robot
+    );
+    let start = Instant::now();
+    let mut last_mode = None;
+    while args.seconds <= 0.0 || start.elapsed().as_secs_f64() < args.seconds {
+        std::thread::sleep(Duration::from_millis(5));
+        if let Some(((mode, fault), _, _)) = deployment.slots().mode.read()
+            && last_mode != Some(mode)
+        {
+            last_mode = Some(mode);
+            let t = start.elapsed().as_secs_f64();
+            match fault {
+                Some(f) => println!("{t:7.3} s  {mode:?} ({f:?})"),
+                None => println!("{t:7.3} s  {mode:?}"),
+            }
+        }
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let report = deployment.stop();
+    let status = sim_robot.as_ref().and_then(SimGo1::status);
+    print_report(&report, elapsed);
+    if let Some(s) = status {
+        println!(
+            "simulated robot: base height {:.3} m, tilt {:.2} rad, object on the robot: {}",
+            s.base_height_m, s.tilt_rad, s.object_on_robot
+        );
+    }
+    if let Some(robot) = sim_robot {
+        let r = robot.stop()?;
+        println!(
+            "simulated robot: {} steps, {} commands, {} states, {} overruns",
+            r.steps, r.commands, r.states, r.overruns
+        );
+    }
+    if let Some(path) = &args.record {
+        println!(
+            "recorded {} frames to {}",
+            report.policy.recorded_frames,
+            path.display()
+        );
+    }
+    if let Some(path) = &args.report {
+        let json = serde_json::json!({
+            "seconds": elapsed,
+            "low_level": {
+                "ticks": report.low_level.ticks,
+                "rate_hz": report.low_level.ticks as f64 / elapsed,
+                "mean_jitter_s": report.low_level.mean_jitter_s,
+                "max_jitter_s": report.low_level.max_jitter_s,
+                "overruns": report.low_level.overruns,
+                "max_state_latency_s": report.low_level.max_state_latency_s,
+                "link": report.low_level.link,
+                "faults": report.low_level.faults.iter().map(|(tick, t, f)| serde_json::json!({"tick": tick, "t_s": t, "fault": f})).collect::<Vec<_>>(),
+                "final_mode": report.low_level.final_mode,
+            },
+            "policy": report.policy,
+            "tactile": report.tactile,
+            "operator": report.operator,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&json)?)?;
+        println!("report: {}", path.display());
+    }
+    Ok(())
+}
+
+fn print_report(r: &DeployReport, elapsed: f64) {
+    let l = &r.low_level;
+    println!("--- {elapsed:.1} s");
+    println!(
+        "low-level loop: {:.1} Hz ({} ticks), jitter mean {:.0} us, max {:.1} ms, {} overruns, state latency max {:.1} ms",
+        l.ticks as f64 / elapsed,
+        l.ticks,
+        l.mean_jitter_s * 1e6,
+        l.max_jitter_s * 1e3,
+        l.overruns,
+        l.max_state_latency_s * 1e3
+    );
+    println!(
+        "link: sent {}, received {}, timeouts {}, rejected {}, stale {}, foreign {}",
+        l.link.sent,
+        l.link.received,
+        l.link.timeouts,
+        l.link.rejected,
+        l.link.stale,
+        l.link.foreign
+    );
+    let p = &r.policy;
+    println!(
+        "policy: {:.1} Hz ({} periods), {} steps, jitter mean {:.0} us, max {:.1} ms, compute mean {:.2} ms, max {:.2} ms, {} deadline misses, {} resets, {} errors",
+        p.ticks as f64 / elapsed,
+        p.ticks,
+        p.steps,
+        p.mean_jitter_s * 1e6,
+        p.max_jitter_s * 1e3,
+        p.mean_compute_s * 1e3,
+        p.max_compute_s * 1e3,
+        p.deadline_misses,
+        p.resets,
+        p.errors
+    );
+    if let Some(e) = &p.last_error {
+        println!("policy error: {e}");
+    }
+    if let Some(t) = &r.tactile {
+        println!(
+            "tactile: {:.1} maps/s ({} maps), longest gap {:.1} ms, {} errors{}",
+            t.rate_hz,
+            t.maps,
+            t.max_gap_s * 1e3,
+            t.errors,
+            t.last_error
+                .as_ref()
+                .map(|e| format!(" (last: {e})"))
+                .unwrap_or_default()
+        );
+    }
+    println!(
+        "operator: {} polls, {} presses, {} errors",
+        r.operator.polls, r.operator.presses, r.operator.errors
+    );
+    for (tick, t, f) in &l.faults {
+        println!("fault at {t:.3} s (tick {tick}): {f:?}");
+    }
+    println!("final mode: {:?}", l.final_mode);
+}
