@@ -16,22 +16,25 @@
 //! Operators: `script` (the simulated robot's default), `remote` (the Unitree remote, read from
 //! the robot's state), `joystick:/dev/input/js0` (a DualSense or Xbox pad), `keyboard` (keys on
 //! standard input: `i` stand up, `k` lie down, `j` policy, `l` zero-command policy, `w a s d
-//! q e` to steer, `x` to stop). Without `--checkpoint` the simulated robot runs a freshly
+//! q e` to steer, `x` to stop). With `--seconds 0` the run ends once the operator has laid
+//! the robot down. Without `--checkpoint` the simulated robot runs a freshly
 //! initialised (untrained) student: the stack runs end to end, the robot does not walk; a real
 //! robot refuses to run without a checkpoint.
 //!
 //! Prints each thread's timing (rate, jitter, deadline misses), the link's counters, every
-//! fault with its time, and the final mode; `--report` writes the same as JSON.
+//! fault with its time, and the final mode; `--report` writes the same as JSON, `--figure` a
+//! PNG of the run (modes, foot contacts, taxels in contact, the front-right leg).
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use locotouch_env::recording::RecordingReader;
 use locotouch_go1::{
     Button, Controller, CrcMode, DeployConfig, DeployParts, DeployReport, Deployment, Keyboard,
-    Latest, LinuxJoystick, LowState, OperatorInput, OperatorSource, ScriptedOperator, SerialSensor,
-    SimGo1, SimGo1Config, StudentController, TactileSource, UdpLink, UnitreeRemote,
+    Latest, LinuxJoystick, LowState, Mode, OperatorInput, OperatorSource, ScriptedOperator,
+    SerialSensor, SimGo1, SimGo1Config, StudentController, TactileSource, UdpLink, UnitreeRemote,
     load_controller, recorder,
 };
 use locotouch_policy::{Student, StudentConfig};
@@ -54,7 +57,8 @@ struct Args {
     /// simulated robot, `remote` on a real one.
     #[arg(long)]
     operator: Option<String>,
-    /// How long to run, s (0: until the process is stopped).
+    /// How long to run, s (0: until the operator has laid the robot down: lie-down done and
+    /// one more second, so that the run ends cleanly with its report and recording).
     #[arg(long, default_value_t = 12.0)]
     seconds: f64,
     /// Record every policy step here (recording format v1, JSON Lines).
@@ -63,6 +67,9 @@ struct Args {
     /// Write the reports as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Draw the run (modes, foot contacts, taxels, FR leg) as a PNG here (needs --record).
+    #[arg(long)]
+    figure: Option<PathBuf>,
     /// Deployment configuration (JSON of `DeployConfig`; unknown fields are refused).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -117,7 +124,8 @@ fn operator(
 /// The simulated robot's operator: stand up at 0.5 s, zero-command policy once standing, the
 /// policy a second later, the left stick half forward, released, then lie down before the end.
 fn sim_script(seconds: f64, stand_s: f64) -> ScriptedOperator {
-    let end = if seconds > 0.0 { seconds } else { 3600.0 };
+    // Without a length the script lies the robot down at 12 s (and the run then ends).
+    let end = if seconds > 0.0 { seconds } else { 12.0 };
     let press = |b| OperatorInput {
         dpad: Some(b),
         ..OperatorInput::default()
@@ -149,6 +157,9 @@ fn sim_script(seconds: f64, stand_s: f64) -> ScriptedOperator {
 }
 
 fn run(args: Args) -> Result<(), BoxError> {
+    if args.figure.is_some() && args.record.is_none() {
+        return Err("--figure draws from the recording: pass --record too".into());
+    }
     let mut config: DeployConfig = match &args.config {
         Some(p) => serde_json::from_str(&std::fs::read_to_string(p)?)
             .map_err(|e| format!("{}: {e}", p.display()))?,
@@ -258,6 +269,7 @@ fn run(args: Args) -> Result<(), BoxError> {
         state: Some(state),
         ..DeployParts::new(controller, tactile, operator)
     };
+    let interpolation_s = config.safety.interpolation_s;
     let deployment = Deployment::start_on(link, config, parts)?;
     println!(
         "deploying on {} (operator {operator_name}, tactile {tactile_name})",
@@ -265,13 +277,32 @@ fn run(args: Args) -> Result<(), BoxError> {
     );
     let start = Instant::now();
     let mut last_mode = None;
+    let mut modes: Vec<(f64, String)> = Vec::new();
+    let mut loaded = false;
+    let mut lying_since: Option<Instant> = None;
+    let lie_done = Duration::from_secs_f64(interpolation_s + 1.0);
+    if args.seconds <= 0.0 {
+        println!("running until the robot has been laid down (D-pad down)");
+    }
     while args.seconds <= 0.0 || start.elapsed().as_secs_f64() < args.seconds {
         std::thread::sleep(Duration::from_millis(5));
+        if args.seconds <= 0.0 && lying_since.is_some_and(|t| t.elapsed() > lie_done) {
+            break;
+        }
         if let Some(((mode, fault), _, _)) = deployment.slots().mode.read()
             && last_mode != Some(mode)
         {
+            if mode == Mode::Stand
+                && let Some(robot) = sim_robot.as_ref().filter(|_| !loaded)
+            {
+                // The operator loads the standing robot (the object fell while it lay damped).
+                robot.place_object_on_back();
+                loaded = true;
+            }
             last_mode = Some(mode);
+            lying_since = (mode == Mode::LieDown).then(Instant::now);
             let t = start.elapsed().as_secs_f64();
+            modes.push((t, format!("{mode:?}")));
             match fault {
                 Some(f) => println!("{t:7.3} s  {mode:?} ({f:?})"),
                 None => println!("{t:7.3} s  {mode:?}"),
@@ -301,6 +332,12 @@ fn run(args: Args) -> Result<(), BoxError> {
             report.policy.recorded_frames,
             path.display()
         );
+    }
+    if let (Some(figure), Some(record)) = (&args.figure, &args.record) {
+        let reader = RecordingReader::new(std::io::BufReader::new(std::fs::File::open(record)?))?;
+        let frames = reader.collect::<Result<Vec<_>, _>>()?;
+        locotouch_examples::deploy_run(figure, &frames, &modes, elapsed)?;
+        println!("figure: {}", figure.display());
     }
     if let Some(path) = &args.report {
         let json = serde_json::json!({

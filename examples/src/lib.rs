@@ -157,3 +157,148 @@ pub fn gap_shrink(path: &Path, d: &Diagnosis) -> Result<(), Error> {
     root.present()?;
     Ok(())
 }
+
+/// A deployment run at a glance: the supervisor's mode over time, the foot contacts (FR, FL,
+/// RR, RL), the number of taxels in contact, and the front-right thigh and calf (target and
+/// measured) from the run's recording. `modes` are `(time s, name)` at each change.
+pub fn deploy_run(
+    path: &Path,
+    frames: &[locotouch_env::recording::RecordedFrame],
+    modes: &[(f64, String)],
+    end_s: f64,
+) -> Result<(), Error> {
+    font_ready();
+    let root = BitMapBackend::new(path, (960, 720)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let panels = root.split_evenly((4, 1));
+    let t_max = end_s.max(1e-3);
+    let palette = [
+        RGBColor(200, 200, 200),
+        RGBColor(120, 170, 220),
+        RGBColor(90, 180, 120),
+        RGBColor(240, 170, 60),
+        RGBColor(200, 90, 90),
+        RGBColor(150, 110, 190),
+    ];
+    let mut names: Vec<&str> = Vec::new();
+    for (_, m) in modes {
+        if !names.contains(&m.as_str()) {
+            names.push(m);
+        }
+    }
+    // 1. Modes.
+    let mut c = ChartBuilder::on(&panels[0])
+        .caption("deployment: supervisor mode", ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(20)
+        .y_label_area_size(40)
+        .build_cartesian_2d(0.0..t_max, 0.0..1.0)?;
+    c.configure_mesh()
+        .disable_y_mesh()
+        .disable_y_axis()
+        .label_style(("sans-serif", 12))
+        .draw()?;
+    for (k, (t0, m)) in modes.iter().enumerate() {
+        let t1 = modes.get(k + 1).map_or(t_max, |n| n.0);
+        let i = names.iter().position(|n| n == m).unwrap_or(0);
+        let color = palette[i % palette.len()];
+        c.draw_series(std::iter::once(Rectangle::new(
+            [(*t0, 0.0), (t1, 1.0)],
+            color.filled(),
+        )))?
+        .label(m.clone())
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
+    }
+    c.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 11))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    // 2. Foot contacts.
+    let mut c = ChartBuilder::on(&panels[1])
+        .caption("foot contacts (FR, FL, RR, RL)", ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(20)
+        .y_label_area_size(40)
+        .build_cartesian_2d(0.0..t_max, 0.0..4.0)?;
+    c.configure_mesh()
+        .disable_y_mesh()
+        .y_labels(0)
+        .label_style(("sans-serif", 12))
+        .draw()?;
+    // Each frame's bar spans the typical frame interval (the median: stalls make outliers).
+    let mut gaps: Vec<f64> = frames.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
+    gaps.sort_by(f64::total_cmp);
+    let dt = gaps
+        .get(gaps.len() / 2)
+        .copied()
+        .unwrap_or(0.02)
+        .clamp(1e-3, 0.1);
+    for f in frames {
+        if let Some(contact) = f.foot_contact {
+            for (leg, on) in contact.iter().enumerate() {
+                if *on {
+                    let y = 3.0 - leg as f64;
+                    c.draw_series(std::iter::once(Rectangle::new(
+                        [(f.t_s, y + 0.15), (f.t_s + dt, y + 0.85)],
+                        RGBColor(60, 60, 60).filled(),
+                    )))?;
+                }
+            }
+        }
+    }
+    // 3. Taxels in contact.
+    let most = frames
+        .iter()
+        .map(|f| f.taxels.count_active())
+        .max()
+        .unwrap_or(0)
+        .max(1) as f64;
+    let mut c = ChartBuilder::on(&panels[2])
+        .caption("taxels in contact", ("sans-serif", 16))
+        .margin(8)
+        .x_label_area_size(20)
+        .y_label_area_size(40)
+        .build_cartesian_2d(0.0..t_max, 0.0..most * 1.1)?;
+    c.configure_mesh().label_style(("sans-serif", 12)).draw()?;
+    c.draw_series(frames.iter().map(|f| {
+        Circle::new(
+            (f.t_s, f.taxels.count_active() as f64),
+            2,
+            RGBColor(70, 110, 180).filled(),
+        )
+    }))?;
+    // 4. Front-right thigh and calf.
+    let mut c = ChartBuilder::on(&panels[3])
+        .caption(
+            "FR thigh and calf: target (thin) and measured, rad",
+            ("sans-serif", 16),
+        )
+        .margin(8)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(0.0..t_max, -3.0..2.0)?;
+    c.configure_mesh()
+        .x_desc("time since start, s")
+        .label_style(("sans-serif", 12))
+        .draw()?;
+    for (joint, color) in [(1usize, RGBColor(200, 90, 90)), (2, RGBColor(70, 110, 180))] {
+        let q: Vec<(f64, f64)> = frames
+            .iter()
+            .filter_map(|f| f.q.map(|q| (f.t_s, q[joint])))
+            .collect();
+        let target: Vec<(f64, f64)> = frames
+            .iter()
+            .filter_map(|f| f.q_target.map(|q| (f.t_s, q[joint])))
+            .collect();
+        c.draw_series(q.iter().map(|&p| Circle::new(p, 1, color.filled())))?;
+        c.draw_series(
+            target
+                .iter()
+                .map(|&p| Circle::new(p, 1, color.mix(0.35).filled())),
+        )?;
+    }
+    root.present()?;
+    Ok(())
+}

@@ -1051,6 +1051,22 @@ impl TransportEnv {
         Ok(())
     }
 
+    /// Puts the episode's object back on the skin, centred and square to the base, 1 cm above
+    /// it and at rest, wherever the robot stands now (an operator loading the robot). Does
+    /// nothing without an object (locomotion task).
+    pub fn place_object_on_back(&mut self) -> Result<()> {
+        let Some(spec) = self.object_spec else {
+            return Ok(());
+        };
+        let s = self.world.robot_state();
+        let rot = rotation_from_wxyz(s.base_quat_wxyz);
+        let up = self.world.spec().skin_top_z_m + spec.shape.rest_height_m() + 0.01;
+        let pos = Vector::from(s.base_pos_w) + rot * Vector::new(0.0, 0.0, up);
+        self.world
+            .place_object(pos.into(), wxyz(rot), s.base_lin_vel_w);
+        Ok(())
+    }
+
     /// One physics step driven by a low-level motor command per joint (gains included), as a
     /// hardware-in-the-loop simulator needs: the world steps, the contacts are read and the
     /// skin's signal chain runs; no rewards, commands, pushes or terminations. Read the

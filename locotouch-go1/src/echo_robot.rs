@@ -1,6 +1,6 @@
 //! A stand-in for the robot on loopback: answers every LowCmd with a LowState whose joints
 //! sit at the commanded targets. For testing the deployment stack's timing and fault handling
-//! without hardware (the physical simulated Go1 is `locotouch-env`'s job).
+//! without hardware or physics (the physically simulated Go1 is `SimGo1`, feature `sim`).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;

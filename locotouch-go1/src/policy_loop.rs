@@ -443,7 +443,8 @@ pub fn spawn_policy<C: Controller + 'static>(
                 let taxels = match &map {
                     Some(m) => m,
                     None => {
-                        empty = TaxelMap::zeros(0, 0);
+                        // No tactile stream: an empty map of the recording's 17 x 13 sensor.
+                        empty = TaxelMap::zeros(17, 13);
                         &empty
                     }
                 };

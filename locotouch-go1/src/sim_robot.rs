@@ -111,6 +111,7 @@ struct Shared {
     stop: AtomicBool,
     mute: AtomicBool,
     sensor_connected: AtomicBool,
+    place_object: AtomicBool,
     commands: AtomicU64,
 }
 
@@ -214,6 +215,7 @@ impl SimGo1 {
             stop: AtomicBool::new(false),
             mute: AtomicBool::new(false),
             sensor_connected: AtomicBool::new(true),
+            place_object: AtomicBool::new(false),
             commands: AtomicU64::new(0),
         });
         let tactile = Latest::new();
@@ -265,6 +267,12 @@ impl SimGo1 {
         self.shared
             .sensor_connected
             .store(connected, Ordering::Relaxed);
+    }
+
+    /// Puts the object back on the robot's back, centred and at rest (an operator loading the
+    /// standing robot), at the next step.
+    pub fn place_object_on_back(&self) {
+        self.shared.place_object.store(true, Ordering::Relaxed);
     }
 
     /// Valid commands received so far.
@@ -415,6 +423,12 @@ fn run(
             1
         };
         let steps = periods * config.substeps;
+        if shared.place_object.swap(false, Ordering::Relaxed)
+            && let Err(e) = env.place_object_on_back()
+        {
+            report.failed = true;
+            return Err((report, e.into()));
+        }
         for _ in 0..steps {
             if let Err(e) = env.step_motors(&motors) {
                 report.failed = true;
