@@ -971,7 +971,7 @@ impl TransportEnv {
         let mut dq_before = self.world.robot_state().dq;
         for _ in 0..self.config.decimation {
             self.world.step(&self.targets)?;
-            self.world.contacts_into(&mut self.contacts);
+            self.read_contacts_and_skin()?;
             let dq = self.world.robot_state().dq;
             for ((a, now), before) in self.ddq.iter_mut().zip(&dq).zip(&dq_before) {
                 *a = (now - before) / dt;
@@ -986,16 +986,8 @@ impl TransportEnv {
             }
             hip_max = hip_max.max(self.contacts.hip_max_force_n);
             trunk_max = trunk_max.max(self.contacts.trunk_force_n);
-            if self.contacts.object_on_robot {
-                self.object_touched = true;
-            }
-            self.sense_skin()?;
         }
-        if !self.world.is_finite() {
-            return Err(EnvError::Model(
-                "the simulation produced a non-finite state".into(),
-            ));
-        }
+        self.check_finite()?;
         self.episode.steps += 1;
         let t = self.episode_time_s();
         // Commands and pushes on their own clocks.
@@ -1074,17 +1066,27 @@ impl TransportEnv {
     /// [`TransportEnv::tactile_map`].
     pub fn step_motors(&mut self, commands: &[MotorCommand; NUM_JOINTS]) -> Result<()> {
         self.world.step_motors(commands)?;
+        self.read_contacts_and_skin()?;
+        self.check_finite()
+    }
+
+    /// After a physics step: the contacts, the object's first touch, the skin.
+    fn read_contacts_and_skin(&mut self) -> Result<()> {
         self.world.contacts_into(&mut self.contacts);
         if self.contacts.object_on_robot {
             self.object_touched = true;
         }
-        self.sense_skin()?;
-        if !self.world.is_finite() {
-            return Err(EnvError::Model(
+        self.sense_skin()
+    }
+
+    fn check_finite(&self) -> Result<()> {
+        if self.world.is_finite() {
+            Ok(())
+        } else {
+            Err(EnvError::Model(
                 "the simulation produced a non-finite state".into(),
-            ));
+            ))
         }
-        Ok(())
     }
 
     fn evaluate(

@@ -101,7 +101,9 @@ pub use protocol::{
     from_wire_order, to_wire_order,
 };
 pub use record::{FOOT_CONTACT_RAW, RunRecorder, StepRecord, recorded_frame};
-pub use runtime::{Latest, LoopHandle, LoopReport, LoopSlots, Read, StateClock, spawn_low_level};
+pub use runtime::{
+    Latest, LoopHandle, LoopReport, LoopSlots, Read, StateClock, Worker, spawn_low_level,
+};
 pub use safety::{Button, Fault, Mode, SafetyConfig, Supervisor, TickInput, TickOutput};
 #[cfg(feature = "sim")]
 pub use sim_robot::{SimGo1, SimGo1Config, SimReport, SimStatus, SimTactile};

@@ -9,9 +9,8 @@
 
 use std::io::BufRead;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex, mpsc};
-use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
@@ -454,30 +453,8 @@ pub struct OperatorReport {
     pub last_error: Option<String>,
 }
 
-/// A running command thread.
-#[derive(Debug)]
-pub struct OperatorHandle {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<OperatorReport>>,
-}
-
-impl Drop for OperatorHandle {
-    /// A handle dropped without [`OperatorHandle::stop`] (a panic unwinding) still ends its thread.
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-    }
-}
-
-impl OperatorHandle {
-    /// Stops the thread and returns its report.
-    pub fn stop(mut self) -> OperatorReport {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread
-            .take()
-            .and_then(|t| t.join().ok())
-            .unwrap_or_default()
-    }
-}
+/// A running command thread: [`crate::Worker::stop`] ends it and returns its report.
+pub type OperatorHandle = crate::runtime::Worker<OperatorReport>;
 
 /// Starts the command thread: D-pad presses (on the edge) into `buttons`, the velocity
 /// command into `command`. A failing source publishes a zero command.
@@ -494,9 +471,7 @@ pub fn spawn_operator<O: OperatorSource + 'static>(
         ));
     }
     let period = Duration::from_secs_f64(1.0 / config.rate_hz);
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let thread = std::thread::spawn(move || {
+    let worker = crate::runtime::Worker::spawn(move |flag| {
         let mut report = OperatorReport::default();
         let mut held: Option<Button> = None;
         let mut next = Instant::now() + period;
@@ -524,8 +499,5 @@ pub fn spawn_operator<O: OperatorSource + 'static>(
         }
         report
     });
-    Ok(OperatorHandle {
-        stop,
-        thread: Some(thread),
-    })
+    Ok(worker)
 }

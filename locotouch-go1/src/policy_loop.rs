@@ -10,9 +10,7 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
@@ -259,30 +257,8 @@ pub struct PolicyReport {
     pub recorded_frames: u64,
 }
 
-/// A running policy thread.
-#[derive(Debug)]
-pub struct PolicyHandle {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<PolicyReport>>,
-}
-
-impl Drop for PolicyHandle {
-    /// A handle dropped without [`PolicyHandle::stop`] (a panic unwinding) still ends its thread.
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-    }
-}
-
-impl PolicyHandle {
-    /// Stops the thread (finishing the recording) and returns its report.
-    pub fn stop(mut self) -> PolicyReport {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread
-            .take()
-            .and_then(|t| t.join().ok())
-            .unwrap_or_default()
-    }
-}
+/// A running policy thread: [`crate::Worker::stop`] ends it (finishing the recording) and returns its report.
+pub type PolicyHandle = crate::runtime::Worker<PolicyReport>;
 
 /// The proprioceptive frame of a LowState, in the environment's order and units: the
 /// command, the gyroscope (base frame), gravity from the IMU, joint positions relative to the
@@ -351,9 +327,7 @@ pub fn spawn_policy<C: Controller + 'static>(
         ));
     }
     let period = Duration::from_secs_f64(config.period_s);
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let thread = std::thread::spawn(move || {
+    let worker = crate::runtime::Worker::spawn(move |flag| {
         let mut report = PolicyReport::default();
         let mut jitter = Jitter::new();
         let start = Instant::now();
@@ -485,8 +459,5 @@ pub fn spawn_policy<C: Controller + 'static>(
         };
         report
     });
-    Ok(PolicyHandle {
-        stop,
-        thread: Some(thread),
-    })
+    Ok(worker)
 }

@@ -198,23 +198,28 @@ impl StateClock {
     }
 }
 
-/// A running low-level loop.
+/// A thread of the runtime with a stop flag. [`Worker::stop`] ends it and returns what it
+/// reports; dropping the handle without stopping (a panic unwinding) still ends the thread.
 #[derive(Debug)]
-pub struct LoopHandle {
+pub struct Worker<R> {
     stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<LoopReport>>,
+    thread: Option<JoinHandle<R>>,
 }
 
-impl Drop for LoopHandle {
-    /// A handle dropped without [`LoopHandle::stop`] (a panic unwinding) still ends its thread.
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
+impl<R: Default + Send + 'static> Worker<R> {
+    /// Runs `body` on a new thread; it should return soon after its flag turns true.
+    pub(crate) fn spawn(body: impl FnOnce(&AtomicBool) -> R + Send + 'static) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::spawn(move || body(&flag));
+        Self {
+            stop,
+            thread: Some(thread),
+        }
     }
-}
 
-impl LoopHandle {
-    /// Stops the loop and returns its report.
-    pub fn stop(mut self) -> LoopReport {
+    /// Stops the thread and returns its report (the default if the thread panicked).
+    pub fn stop(mut self) -> R {
         self.stop.store(true, Ordering::Relaxed);
         self.thread
             .take()
@@ -222,11 +227,20 @@ impl LoopHandle {
             .unwrap_or_default()
     }
 
-    /// Whether the loop thread is still running.
+    /// Whether the thread is still running.
     pub fn is_running(&self) -> bool {
         self.thread.as_ref().is_some_and(|t| !t.is_finished())
     }
 }
+
+impl<R> Drop for Worker<R> {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// A running low-level loop: [`Worker::stop`] ends it and returns its report.
+pub type LoopHandle = Worker<LoopReport>;
 
 /// Width of one bin of the jitter histogram, s.
 const JITTER_BIN_S: f64 = 10e-6;
@@ -324,9 +338,7 @@ pub fn spawn_low_level(
     slots: LoopSlots,
     period: Duration,
 ) -> LoopHandle {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let thread = std::thread::spawn(move || {
+    Worker::spawn(move |flag| {
         let mut report = LoopReport::default();
         let start = Instant::now();
         let mut next = start + period;
@@ -407,11 +419,7 @@ pub fn spawn_low_level(
         report.overruns = jitter.overruns;
         report.link = link.stats();
         report
-    });
-    LoopHandle {
-        stop,
-        thread: Some(thread),
-    }
+    })
 }
 
 #[cfg(test)]

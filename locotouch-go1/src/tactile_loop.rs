@@ -3,9 +3,7 @@
 //! corrupt frame) is counted and retried; the slot then goes stale, and the supervisor moves
 //! the robot out of the policy once it is older than its tactile timeout.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::thread::JoinHandle;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
@@ -127,30 +125,8 @@ pub struct TactileReport {
     pub max_gap_s: f64,
 }
 
-/// A running tactile thread.
-#[derive(Debug)]
-pub struct TactileHandle {
-    stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<TactileReport>>,
-}
-
-impl Drop for TactileHandle {
-    /// A handle dropped without [`TactileHandle::stop`] (a panic unwinding) still ends its thread.
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-    }
-}
-
-impl TactileHandle {
-    /// Stops the thread (after the read in progress) and returns its report.
-    pub fn stop(mut self) -> TactileReport {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread
-            .take()
-            .and_then(|t| t.join().ok())
-            .unwrap_or_default()
-    }
-}
+/// A running tactile thread: [`crate::Worker::stop`] ends it (after the read in progress) and returns its report.
+pub type TactileHandle = crate::runtime::Worker<TactileReport>;
 
 /// Starts the tactile thread publishing into `slot`.
 pub fn spawn_tactile<S: TactileSource + 'static>(
@@ -158,9 +134,7 @@ pub fn spawn_tactile<S: TactileSource + 'static>(
     config: TactileConfig,
     slot: Latest<TaxelMap>,
 ) -> TactileHandle {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&stop);
-    let thread = std::thread::spawn(move || {
+    crate::runtime::Worker::spawn(move |flag| {
         let (rows, cols) = source.shape();
         let mut map = TaxelMap::zeros(rows, cols);
         let mut report = TactileReport::default();
@@ -199,11 +173,7 @@ pub fn spawn_tactile<S: TactileSource + 'static>(
             0.0
         };
         report
-    });
-    TactileHandle {
-        stop,
-        thread: Some(thread),
-    }
+    })
 }
 
 impl<S: TactileSource + ?Sized> TactileSource for Box<S> {
