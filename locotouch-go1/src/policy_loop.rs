@@ -16,7 +16,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use locotouch_env::recording::RecordingHeader;
-use locotouch_env::{ActionMap, NUM_JOINTS, ObservationBuilder, ObservationConfig, ProprioFrame};
+use locotouch_env::{
+    ActionMap, NUM_JOINTS, ObservationBuilder, ObservationConfig, ProprioFrame, sdk_target_limits,
+};
 use locotouch_policy::{
     ActorCritic, ActorCriticConfig, Par, Student, StudentConfig, StudentRuntime,
 };
@@ -403,6 +405,10 @@ pub fn spawn_policy<C: Controller + 'static>(
             // A non-finite action is the supervisor's to refuse; the history keeps zeros.
             if action_map.apply(&raw, &mut scaled, &mut targets).is_err() {
                 scaled = [0.0; NUM_JOINTS];
+            }
+            // The recording holds the targets as sent: within the SDK's limits.
+            for (t, (lo, hi)) in targets.iter_mut().zip(sdk_target_limits()) {
+                *t = t.clamp(lo, hi);
             }
             let done = Instant::now();
             let compute = (done - at).as_secs_f64();
