@@ -5,8 +5,10 @@
 //! The tests share the machine's two cores, so they run one at a time (a lock). This machine
 //! is a shared virtual machine whose processes stall now and then for 40-100 ms (a plain
 //! sleeping Python loop sees it too), so the tests run with the safety timeouts at
-//! [`TIMEOUT_S`] instead of the robot's 50 / 100 ms, and check each reaction against the
-//! configured timeout plus a margin; the defaults are checked by the supervisor's unit tests.
+//! [`timeout_s`] (0.3 s) instead of the robot's 50 / 100 ms, and check each reaction against
+//! the configured timeout plus a margin; the defaults are checked by the supervisor's unit
+//! tests. On a quiet real-time machine (the robot's own computer) set
+//! `LOCOTOUCH_DEPLOY_TIMEOUT_S=0.05` to run the suite at the robot's state timeout.
 
 #![allow(clippy::unwrap_used)]
 
@@ -31,13 +33,20 @@ fn serial() -> MutexGuard<'static, ()> {
 
 /// Stand-up time in these tests, s (2 on the robot).
 const STAND_S: f64 = 0.4;
-/// State, tactile and action timeouts in these tests, s (0.05 / 0.1 / 0.1 on the robot).
-const TIMEOUT_S: f64 = 0.3;
+/// State, tactile and action timeouts in these tests, s (0.05 / 0.1 / 0.1 on the robot):
+/// 0.3, or `LOCOTOUCH_DEPLOY_TIMEOUT_S`.
+fn timeout_s() -> f64 {
+    std::env::var("LOCOTOUCH_DEPLOY_TIMEOUT_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .filter(|t: &f64| *t > 0.0)
+        .unwrap_or(0.3)
+}
 /// Margin on a reaction time: two low-level ticks plus one stall of this machine, s.
 const MARGIN_S: f64 = 0.15;
 
 fn bound() -> Duration {
-    Duration::from_secs_f64(TIMEOUT_S + MARGIN_S)
+    Duration::from_secs_f64(timeout_s() + MARGIN_S)
 }
 
 /// A controller that holds the default pose (action zero), or misbehaves on request.
@@ -91,7 +100,7 @@ impl Controller for Scripted {
             actions[7] = 9.0; // 0.25 * 9 = 2.25 rad > 1.8
         }
         if self.stall_after.is_some_and(|k| n > k) {
-            std::thread::sleep(Duration::from_secs_f64(2.0 * TIMEOUT_S));
+            std::thread::sleep(Duration::from_secs_f64(2.0 * timeout_s()));
         }
         Ok(())
     }
@@ -132,9 +141,9 @@ fn rig_with<C: Controller + 'static>(controller: C, record: Option<&std::path::P
     let config = DeployConfig {
         safety: SafetyConfig {
             interpolation_s: STAND_S,
-            state_timeout_s: TIMEOUT_S,
-            tactile_timeout_s: TIMEOUT_S,
-            action_timeout_s: TIMEOUT_S,
+            state_timeout_s: timeout_s(),
+            tactile_timeout_s: timeout_s(),
+            action_timeout_s: timeout_s(),
             ..SafetyConfig::default()
         },
         ..DeployConfig::default()
@@ -286,7 +295,7 @@ fn the_operator_stands_the_robot_up_and_lays_it_down() {
     .unwrap();
     let config = DeployConfig {
         safety: SafetyConfig {
-            state_timeout_s: TIMEOUT_S,
+            state_timeout_s: timeout_s(),
             ..SafetyConfig::default()
         },
         ..DeployConfig::default()
@@ -388,7 +397,7 @@ fn delayed_states_damp_the_motors() {
     let _g = serial();
     expect_damping_after(
         FaultPlan {
-            delay_s: 2.0 * TIMEOUT_S,
+            delay_s: 2.0 * timeout_s(),
             ..FaultPlan::default()
         },
         bound(),
