@@ -94,13 +94,13 @@ fn a_linux_gamepad_folds_its_events_into_sticks_and_the_dpad() {
     for e in [js(-32767, 2, 1), js(-32767, 2 | 0x80, 6), js(1, 1, 0)] {
         writer.write_all(&e).unwrap();
     }
-    std::thread::sleep(Duration::from_millis(50));
+    std::thread::sleep(Duration::from_millis(200));
     let i = pad.poll().unwrap().unwrap();
     assert_eq!(i.dpad, Some(Button::Left));
     assert!((i.left[1] - 1.0).abs() < 1e-4, "{i:?}");
     // Unplugged: polls fail.
     drop(writer);
-    std::thread::sleep(Duration::from_millis(50));
+    std::thread::sleep(Duration::from_millis(200));
     assert!(pad.poll().is_err());
 }
 
@@ -121,10 +121,17 @@ fn keys_steer_and_press() {
 
 #[test]
 fn the_command_thread_hands_on_each_press_once_and_the_sticks_as_a_command() {
-    let script = ScriptedOperator::presses(
-        &[(0.0, Button::Up), (0.2, Button::Up)],
-        [0.0, 1.0, 0.0, 0.0],
-    );
+    // Each press held 0.3 s: longer than a stall of this shared machine.
+    let stick = OperatorInput {
+        dpad: None,
+        left: [0.0, 1.0],
+        right: [0.0, 0.0],
+    };
+    let up = OperatorInput {
+        dpad: Some(Button::Up),
+        ..stick
+    };
+    let script = ScriptedOperator::new(vec![(0.0, up), (0.3, stick), (0.5, up), (0.8, stick)]);
     let (buttons, command) = (Latest::new(), Latest::new());
     let h = spawn_operator(
         script,
@@ -133,7 +140,7 @@ fn the_command_thread_hands_on_each_press_once_and_the_sticks_as_a_command() {
         command.clone(),
     )
     .unwrap();
-    std::thread::sleep(Duration::from_millis(400));
+    std::thread::sleep(Duration::from_millis(1000));
     let r = h.stop();
     assert_eq!(r.presses, 2, "{r:?}");
     match buttons.try_read() {
@@ -350,7 +357,7 @@ fn the_policy_thread_runs_only_in_policy_mode_and_resets_on_entry() {
     slots.mode.publish((Mode::Policy, None));
     std::thread::sleep(Duration::from_millis(150));
     slots.mode.publish((Mode::Stand, None));
-    std::thread::sleep(Duration::from_millis(60));
+    std::thread::sleep(Duration::from_millis(250));
     slots.mode.publish((Mode::ZeroCommandPolicy, None));
     std::thread::sleep(Duration::from_millis(150));
     let r = h.stop();
