@@ -25,7 +25,7 @@ use locotouch_policy::{
 use locotouch_tactile::TaxelMap;
 
 use crate::error::RuntimeError;
-use crate::protocol::{LowState, from_wire_order};
+use crate::protocol::LowState;
 use crate::record::{RunRecorder, StepRecord};
 use crate::runtime::{Jitter, Latest, LoopSlots, Read, wait_for};
 use crate::safety::Mode;
@@ -271,8 +271,7 @@ pub fn proprio_frame(
     last_scaled_action: &[f32; NUM_JOINTS],
     command: [f32; 3],
 ) -> ProprioFrame {
-    let q = from_wire_order(&std::array::from_fn(|k| state.motors[k].q));
-    let dq = from_wire_order(&std::array::from_fn(|k| state.motors[k].dq));
+    let (q, dq) = (state.joint_positions(), state.joint_velocities());
     ProprioFrame {
         command,
         base_ang_vel_in_base: state.imu.gyroscope,

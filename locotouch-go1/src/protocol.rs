@@ -335,6 +335,29 @@ pub struct Imu {
     pub temperature: i8,
 }
 
+/// `v` (world frame) in the body frame of the unit quaternion `q` (w, x, y, z): `R(q)^T v`.
+pub fn rotate_into_body(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
+    let [w, x, y, z] = q;
+    let r = [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ];
+    std::array::from_fn(|i| r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2])
+}
+
 impl Imu {
     /// Gravity's direction in the base frame (unit vector), from the IMU's orientation; straight
     /// down when the quaternion is degenerate (norm below 0.5).
@@ -344,13 +367,7 @@ impl Imu {
         if norm.is_nan() || norm <= 0.5 || norm.is_infinite() {
             return [0.0, 0.0, -1.0];
         }
-        let [w, x, y, z] = q.map(|c| c / norm);
-        // R^T (0, 0, -1): minus the third row of R.
-        [
-            -2.0 * (x * z - w * y),
-            -2.0 * (y * z + w * x),
-            -(1.0 - 2.0 * (x * x + y * y)),
-        ]
+        rotate_into_body(q.map(|c| c / norm), [0.0, 0.0, -1.0])
     }
 }
 
@@ -459,6 +476,23 @@ impl LowState {
         let c = crc_for(crc, crc32_words(&b, STATE_CRC_WORDS));
         b[STATE_CRC_OFFSET..STATE_CRC_OFFSET + 4].copy_from_slice(&c.to_le_bytes());
         b
+    }
+}
+
+impl LowState {
+    /// Joint positions in the environment's order, rad.
+    pub fn joint_positions(&self) -> [f32; NUM_JOINTS] {
+        from_wire_order(&self.motors.map(|m| m.q))
+    }
+
+    /// Joint velocities in the environment's order, rad/s.
+    pub fn joint_velocities(&self) -> [f32; NUM_JOINTS] {
+        from_wire_order(&self.motors.map(|m| m.dq))
+    }
+
+    /// Estimated joint torques in the environment's order, N m.
+    pub fn joint_torques(&self) -> [f32; NUM_JOINTS] {
+        from_wire_order(&self.motors.map(|m| m.tau_est))
     }
 }
 

@@ -7,7 +7,7 @@ use locotouch_env::NUM_JOINTS;
 use locotouch_env::recording::{RecordedFrame, RecordingHeader, RecordingWriter};
 use locotouch_tactile::TaxelMap;
 
-use crate::protocol::{LowState, from_wire_order};
+use crate::protocol::LowState;
 
 /// What the robot side knows at one policy step besides its LowState.
 #[derive(Debug, Clone)]
@@ -36,10 +36,7 @@ pub const FOOT_CONTACT_RAW: i16 = 60;
 /// order, gravity from the IMU's orientation, the gyroscope as the base rate, foot contacts from
 /// the foot-force sensors. The base's linear velocity is not measured and stays absent.
 pub fn recorded_frame(r: &StepRecord) -> RecordedFrame {
-    let wire_q: [f32; NUM_JOINTS] = std::array::from_fn(|k| r.state.motors[k].q);
-    let wire_dq: [f32; NUM_JOINTS] = std::array::from_fn(|k| r.state.motors[k].dq);
-    let q = from_wire_order(&wire_q);
-    let dq = from_wire_order(&wire_dq);
+    let (q, dq) = (r.state.joint_positions(), r.state.joint_velocities());
     let gravity = r.state.imu.projected_gravity();
     RecordedFrame {
         t_s: r.t_s,

@@ -359,11 +359,11 @@ pub fn spawn_low_level(
                 last_state_at = Instant::now();
                 latency_s = clock.observe(state.tick, (last_state_at - start).as_secs_f64());
                 report.max_state_latency_s = report.max_state_latency_s.max(latency_s);
-                for i in 0..NUM_JOINTS {
-                    q[i] = state.motors[i].q;
-                    dq[i] = state.motors[i].dq;
-                    tau[i] = state.motors[i].tau_est;
-                }
+                (q, dq, tau) = (
+                    state.joint_positions(),
+                    state.joint_velocities(),
+                    state.joint_torques(),
+                );
                 slots.state.publish(state);
             }
             let now = Instant::now();

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use locotouch_env::{ActionMap, NUM_JOINTS, default_joint_pos, sdk_target_limits};
 
-use crate::protocol::{LowCmd, MODE_DAMPING, MotorCmd};
+use crate::protocol::{LowCmd, MODE_DAMPING, MotorCmd, to_wire_order};
 
 /// The robot's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -144,7 +144,7 @@ impl Default for SafetyConfig {
 pub struct TickInput {
     /// Now, s (monotonic).
     pub now_s: f64,
-    /// Measured joint positions, rad (from the last LowState).
+    /// Measured joint positions in the environment's order, rad (from the last LowState).
     pub q: [f32; NUM_JOINTS],
     /// Measured joint velocities, rad/s.
     pub dq: [f32; NUM_JOINTS],
@@ -345,7 +345,7 @@ impl Supervisor {
             Mode::LieDown => {
                 let (mut t, _) = self.interpolate(&c.lie_pose, input.now_s);
                 Self::clamp(&mut t);
-                LowCmd::position(&t, c.stand_kp, c.stand_kd)
+                LowCmd::position(&to_wire_order(&t), c.stand_kp, c.stand_kd)
             }
             Mode::StandUp | Mode::Stand => {
                 let (mut t, done) = self.interpolate(&stand, input.now_s);
@@ -353,12 +353,12 @@ impl Supervisor {
                     self.mode = Mode::Stand;
                 }
                 Self::clamp(&mut t);
-                LowCmd::position(&t, c.stand_kp, c.stand_kd)
+                LowCmd::position(&to_wire_order(&t), c.stand_kp, c.stand_kd)
             }
             Mode::Policy | Mode::ZeroCommandPolicy => {
                 let mut t = self.targets;
                 Self::clamp(&mut t);
-                LowCmd::position(&t, c.policy_kp, c.policy_kd)
+                LowCmd::position(&to_wire_order(&t), c.policy_kp, c.policy_kd)
             }
         };
         TickOutput {

@@ -26,7 +26,7 @@ use locotouch_tactile::TaxelMap;
 use crate::error::RuntimeError;
 use crate::protocol::{
     CrcMode, LOW_CMD_LEN, LowCmd, LowState, MODE_SERVO, MotorState, POS_STOP_F, VEL_STOP_F,
-    from_wire_order, to_wire_order,
+    from_wire_order, rotate_into_body, to_wire_order,
 };
 use crate::runtime::{Latest, Read, wait_for};
 use crate::tactile_loop::TactileSource;
@@ -162,29 +162,6 @@ fn motor_command(m: &crate::protocol::MotorCmd, damping_kd: f32) -> MotorCommand
         c.kd = 0.0;
     }
     c
-}
-
-fn rotate_inverse(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
-    let [w, x, y, z] = q;
-    // R^T v with R from the unit quaternion (w, x, y, z).
-    let r = [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ];
-    std::array::from_fn(|i| r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2])
 }
 
 impl SimGo1 {
@@ -440,13 +417,13 @@ fn run(
         let time_s = env.world().time_s();
         // The state.
         let quat = s.base_quat_wxyz;
-        let gyro = rotate_inverse(quat, s.base_ang_vel_w);
+        let gyro = rotate_into_body(quat, s.base_ang_vel_w);
         let dt = config.dt_s * periods as f32;
         let acc_w: [f32; 3] = std::array::from_fn(|i| (s.base_lin_vel_w[i] - last_vel_w[i]) / dt);
         last_vel_w = s.base_lin_vel_w;
         // An accelerometer reads specific force: acceleration minus gravity.
         let g = env.world().config().gravity_m_s2;
-        let accel = rotate_inverse(quat, [acc_w[0], acc_w[1], acc_w[2] + g]);
+        let accel = rotate_into_body(quat, [acc_w[0], acc_w[1], acc_w[2] + g]);
         let [w, x, y, z] = quat;
         let rpy = [
             (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y)),
@@ -508,7 +485,7 @@ fn run(
         out.status.publish(SimStatus {
             time_s,
             base_height_m: s.base_pos_w[2],
-            tilt_rad: (-rotate_inverse(quat, [0.0, 0.0, -1.0])[2])
+            tilt_rad: (-rotate_into_body(quat, [0.0, 0.0, -1.0])[2])
                 .clamp(-1.0, 1.0)
                 .acos(),
             object_on_robot: contacts.object_on_robot,
