@@ -5,13 +5,20 @@
 //! whatever the thread count. Finished environments are reset in place; the observation written
 //! for them is the first one of the new episode (as IsaacLab and rsl_rl expect), and
 //! `terminated` / `truncated` say why the old one ended.
+//!
+//! A world that goes non-finite (a blown-up simulation) is reset, reported as terminated with
+//! [`Termination::NonFinite`] and counted ([`BatchEnv::non_finite_resets`]); it never aborts
+//! a run of thousands of worlds. Stepping allocates nothing: results go straight into the
+//! caller's buffers ([`BatchEnv::step_into`]).
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::action::NUM_JOINTS;
-use crate::commands::{Curriculum, CurriculumStats};
-use crate::env::{EnvConfig, NUM_REWARD_TERMS, TransportEnv};
-use crate::error::{EnvError, Result};
+use crate::commands::{Curriculum, CurriculumGate, CurriculumStats};
+use crate::env::{EnvConfig, NUM_REWARD_TERMS, Termination, TransportEnv};
+use crate::error::{EnvError, Result, check_size as size};
 
 /// What one batched step returns, one entry per environment (row-major buffers).
 #[derive(Debug, Clone, Default)]
@@ -32,12 +39,74 @@ pub struct BatchStep {
     pub truncated: Vec<bool>,
 }
 
+impl BatchStep {
+    /// The buffers as the borrowed form [`BatchEnv::step_into`] writes.
+    pub fn as_out(&mut self) -> StepOut<'_> {
+        StepOut {
+            actor: &mut self.actor,
+            critic: &mut self.critic,
+            tactile: &mut self.tactile,
+            reward: &mut self.reward,
+            terms: &mut self.terms,
+            terminated: &mut self.terminated,
+            truncated: &mut self.truncated,
+        }
+    }
+}
+
+/// Borrowed output buffers of one batched step (a trainer's own buffers, row-major).
+#[derive(Debug)]
+pub struct StepOut<'a> {
+    /// Actor inputs, `n * actor_dim`.
+    pub actor: &'a mut [f32],
+    /// Critic inputs, `n * critic_dim`.
+    pub critic: &'a mut [f32],
+    /// Tactile maps, `n * tactile_dim` (empty when the tactile group is off).
+    pub tactile: &'a mut [f32],
+    /// Total rewards, `n`.
+    pub reward: &'a mut [f32],
+    /// Per-term rewards, `n * NUM_REWARD_TERMS`.
+    pub terms: &'a mut [f32],
+    /// The episode failed, `n`.
+    pub terminated: &'a mut [bool],
+    /// The episode hit its time limit, `n`.
+    pub truncated: &'a mut [bool],
+}
+
+/// How an episode that just ended went (one per finished episode, for logs and the curriculum).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpisodeEnd {
+    /// Policy steps the episode counted (from its start step: see
+    /// [`BatchEnv::reset_all`] with random lengths).
+    pub steps: u32,
+    /// Episode sum of the weighted linear tracking reward.
+    pub lin_tracking_sum: f32,
+    /// Episode sum of the weighted angular tracking reward.
+    pub ang_tracking_sum: f32,
+    /// Why it failed; `None`: it timed out.
+    pub termination: Option<Termination>,
+}
+
 /// `n` transport environments and the shared command curriculum.
 pub struct BatchEnv {
     envs: Vec<TransportEnv>,
     curriculum: Curriculum,
-    since_check: Vec<bool>,
-    finished: Vec<(u32, f32, f32)>,
+    /// Per environment: the episode that ended in the last step (scratch, reused).
+    ended: Vec<Option<EpisodeEnd>>,
+    /// Per environment: its latest finished episode since the last curriculum check.
+    latest: Vec<Option<EpisodeEnd>>,
+    /// Every episode finished since the last curriculum check (the strict gate).
+    finished: Vec<EpisodeEnd>,
+    /// Episodes finished since the last [`BatchEnv::drain_episode_ends`].
+    log: Vec<EpisodeEnd>,
+    non_finite: u64,
+    seed: u64,
+}
+
+fn env_seed(seed: u64, i: usize) -> u64 {
+    seed ^ (i as u64)
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(1)
 }
 
 impl BatchEnv {
@@ -53,19 +122,17 @@ impl BatchEnv {
         let curriculum = Curriculum::new(config.commands.clone());
         let envs = (0..n)
             .into_par_iter()
-            .map(|i| {
-                let s = seed
-                    ^ (i as u64)
-                        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                        .wrapping_add(1);
-                TransportEnv::new(config.clone(), s)
-            })
+            .map(|i| TransportEnv::new(config.clone(), env_seed(seed, i)))
             .collect::<Result<Vec<_>>>()?;
         Ok(Self {
             envs,
             curriculum,
-            since_check: vec![false; n],
-            finished: Vec::new(),
+            ended: vec![None; n],
+            latest: vec![None; n],
+            finished: Vec::with_capacity(4 * n),
+            log: Vec::with_capacity(4 * n),
+            non_finite: 0,
+            seed,
         })
     }
 
@@ -84,9 +151,27 @@ impl BatchEnv {
         &self.envs
     }
 
+    /// Mutable access to the environments (scripted scenes, evaluation protocols).
+    pub fn envs_mut(&mut self) -> &mut [TransportEnv] {
+        &mut self.envs
+    }
+
     /// The command curriculum.
     pub fn curriculum(&self) -> &Curriculum {
         &self.curriculum
+    }
+
+    /// Replaces the curriculum's state (a resumed run) and hands it to every environment
+    /// for its next command draw.
+    pub fn set_curriculum(&mut self, curriculum: Curriculum) {
+        self.curriculum = curriculum;
+        let c = &self.curriculum;
+        self.envs.par_iter_mut().for_each(|e| e.apply_curriculum(c));
+    }
+
+    /// Worlds reset because they went non-finite, since construction.
+    pub fn non_finite_resets(&self) -> u64 {
+        self.non_finite
     }
 
     /// Actor input width.
@@ -120,122 +205,253 @@ impl BatchEnv {
 
     /// Writes the current observations (after construction or a reset) into `out`.
     pub fn observe(&self, out: &mut BatchStep) -> Result<()> {
-        self.check(out)?;
+        self.observe_into(&mut out.actor, &mut out.critic, &mut out.tactile)
+    }
+
+    /// Writes the current observations into the given buffers (`n * actor_dim`,
+    /// `n * critic_dim`, `n * tactile_dim`).
+    pub fn observe_into(
+        &self,
+        actor: &mut [f32],
+        critic: &mut [f32],
+        tactile: &mut [f32],
+    ) -> Result<()> {
+        let n = self.len();
         let (a, c, t) = (self.actor_dim(), self.critic_dim(), self.tactile_dim());
+        size("actor buffer", n * a, actor.len())?;
+        size("critic buffer", n * c, critic.len())?;
+        size("tactile buffer", n * t, tactile.len())?;
         for (i, env) in self.envs.iter().enumerate() {
-            env.write_actor(&mut out.actor[i * a..(i + 1) * a])?;
-            env.write_critic(&mut out.critic[i * c..(i + 1) * c])?;
+            env.write_actor(&mut actor[i * a..(i + 1) * a])?;
+            env.write_critic(&mut critic[i * c..(i + 1) * c])?;
             if t > 0 {
-                env.write_tactile(&mut out.tactile[i * t..(i + 1) * t])?;
+                env.write_tactile(&mut tactile[i * t..(i + 1) * t])?;
             }
         }
         Ok(())
     }
 
-    fn check(&self, out: &BatchStep) -> Result<()> {
-        let n = self.len();
-        let want = [
-            ("actor buffer", out.actor.len(), n * self.actor_dim()),
-            ("critic buffer", out.critic.len(), n * self.critic_dim()),
-            ("tactile buffer", out.tactile.len(), n * self.tactile_dim()),
-            ("reward buffer", out.reward.len(), n),
-            ("terms buffer", out.terms.len(), n * NUM_REWARD_TERMS),
-            ("terminated buffer", out.terminated.len(), n),
-            ("truncated buffer", out.truncated.len(), n),
-        ];
-        for (what, got, expected) in want {
-            if got != expected {
-                return Err(EnvError::Size {
-                    what,
-                    expected,
-                    got,
-                });
-            }
-        }
+    /// Resets every world (a new training run or evaluation). With `random_lengths`, each
+    /// episode then starts at a random step of its length (drawn from a stream of the batch
+    /// seed and the environment's index), as the authors' `init_at_random_ep_len`.
+    pub fn reset_all(&mut self, random_lengths: bool) -> Result<()> {
+        let c = &self.curriculum;
+        let seed = self.seed;
+        self.envs
+            .par_iter_mut()
+            .enumerate()
+            .try_for_each(|(i, env)| -> Result<()> {
+                env.reset(Some(c))?;
+                if random_lengths {
+                    let max = env.max_episode_steps().max(1);
+                    let mut rng = ChaCha8Rng::seed_from_u64(env_seed(seed ^ 0x5EED_1E57, i));
+                    env.set_episode_step(rng.random_range(0..max));
+                }
+                Ok(())
+            })?;
+        self.latest.iter_mut().for_each(|l| *l = None);
+        self.finished.clear();
         Ok(())
     }
 
     /// One policy step of every environment with `actions` (`n * 12`, row-major); finished
     /// environments are reset in place. Runs on the current rayon pool.
     pub fn step(&mut self, actions: &[f32], out: &mut BatchStep) -> Result<()> {
+        self.step_into(actions, out.as_out())
+    }
+
+    /// [`BatchEnv::step`] into borrowed buffers (a trainer's rollout storage); allocates
+    /// nothing.
+    pub fn step_into(&mut self, actions: &[f32], out: StepOut<'_>) -> Result<()> {
         let n = self.len();
-        if actions.len() != n * NUM_JOINTS {
-            return Err(EnvError::Size {
-                what: "actions",
-                expected: n * NUM_JOINTS,
-                got: actions.len(),
-            });
-        }
-        self.check(out)?;
+        size("actions", n * NUM_JOINTS, actions.len())?;
         let (a, c, t) = (self.actor_dim(), self.critic_dim(), self.tactile_dim());
+        size("actor buffer", n * a, out.actor.len())?;
+        size("critic buffer", n * c, out.critic.len())?;
+        size("tactile buffer", n * t, out.tactile.len())?;
+        size("reward buffer", n, out.reward.len())?;
+        size("terms buffer", n * NUM_REWARD_TERMS, out.terms.len())?;
+        size("terminated buffer", n, out.terminated.len())?;
+        size("truncated buffer", n, out.truncated.len())?;
         let curriculum = &self.curriculum;
-        let tactile_chunks: Vec<&mut [f32]> = if t > 0 {
-            out.tactile.chunks_mut(t).collect()
-        } else {
-            (0..n).map(|_| &mut [][..]).collect()
-        };
-        let results: Vec<Result<Option<(u32, f32, f32)>>> = self
+        let common = self
             .envs
             .par_iter_mut()
             .zip(actions.par_chunks(NUM_JOINTS))
             .zip(out.actor.par_chunks_mut(a))
             .zip(out.critic.par_chunks_mut(c))
-            .zip(tactile_chunks.into_par_iter())
             .zip(out.terms.par_chunks_mut(NUM_REWARD_TERMS))
             .zip(out.reward.par_iter_mut())
             .zip(out.terminated.par_iter_mut())
             .zip(out.truncated.par_iter_mut())
-            .map(
-                |((((((((env, act), actor), critic), tactile), terms), reward), term), trunc)| {
-                    let info = env.step(act)?;
-                    *reward = info.reward;
-                    terms.copy_from_slice(&info.terms);
-                    *term = info.terminated;
-                    *trunc = info.truncated;
-                    let mut done = None;
-                    if info.terminated || info.truncated {
-                        let s = env.episode_stats();
-                        done = Some((s.steps, s.lin_tracking_sum, s.ang_tracking_sum));
-                        env.reset(Some(curriculum))?;
-                    }
-                    env.write_actor(actor)?;
-                    env.write_critic(critic)?;
-                    if !tactile.is_empty() {
-                        env.write_tactile(tactile)?;
-                    }
-                    Ok(done)
+            .zip(self.ended.par_iter_mut());
+        if t > 0 {
+            common.zip(out.tactile.par_chunks_mut(t)).try_for_each(
+                |(
+                    ((((((((env, act), actor), critic), terms), reward), term), trunc), ended),
+                    tac,
+                )| {
+                    let o = OneOut {
+                        actor,
+                        critic,
+                        tactile: tac,
+                        terms,
+                        reward,
+                        terminated: term,
+                        truncated: trunc,
+                        ended,
+                    };
+                    step_one(env, act, curriculum, o)
                 },
-            )
-            .collect();
-        for (i, r) in results.into_iter().enumerate() {
-            if let Some(stats) = r? {
-                self.since_check[i] = true;
-                self.finished.push(stats);
+            )?;
+        } else {
+            common.try_for_each(
+                |((((((((env, act), actor), critic), terms), reward), term), trunc), ended)| {
+                    let o = OneOut {
+                        actor,
+                        critic,
+                        tactile: &mut [],
+                        terms,
+                        reward,
+                        terminated: term,
+                        truncated: trunc,
+                        ended,
+                    };
+                    step_one(env, act, curriculum, o)
+                },
+            )?;
+        }
+        for (i, e) in self.ended.iter_mut().enumerate() {
+            if let Some(end) = e.take() {
+                if end.termination == Some(Termination::NonFinite) {
+                    self.non_finite += 1;
+                }
+                self.latest[i] = Some(end);
+                if self.curriculum.config.gate == CurriculumGate::AllEpisodes {
+                    self.finished.push(end);
+                }
+                self.log.push(end);
             }
         }
         self.update_curriculum();
         Ok(())
     }
 
-    /// The curriculum check: once every environment has reset since the last check.
+    /// Moves the episodes finished since the last call into `out` (appended), for logging.
+    pub fn drain_episode_ends(&mut self, out: &mut Vec<EpisodeEnd>) {
+        out.append(&mut self.log);
+    }
+
+    /// The curriculum check: once every environment has finished an episode since the last
+    /// check (the gate decides which episodes are averaged).
     fn update_curriculum(&mut self) {
-        if !self.since_check.iter().all(|b| *b) || self.finished.is_empty() {
+        if !self.latest.iter().all(Option::is_some) {
             return;
         }
-        let k = self.finished.len() as f32;
+        let stats: &[EpisodeEnd] = match self.curriculum.config.gate {
+            CurriculumGate::LatestEpisode => &[],
+            CurriculumGate::AllEpisodes => &self.finished,
+        };
+        let (k, steps, lin, ang) = if stats.is_empty() {
+            let l = self.latest.iter().flatten();
+            let k = self.latest.len() as f32;
+            let (s, a, b) = l.fold((0.0, 0.0, 0.0), |acc, e| {
+                (
+                    acc.0 + e.steps as f32,
+                    acc.1 + e.lin_tracking_sum,
+                    acc.2 + e.ang_tracking_sum,
+                )
+            });
+            (k, s, a, b)
+        } else {
+            let (s, a, b) = stats.iter().fold((0.0, 0.0, 0.0), |acc, e| {
+                (
+                    acc.0 + e.steps as f32,
+                    acc.1 + e.lin_tracking_sum,
+                    acc.2 + e.ang_tracking_sum,
+                )
+            });
+            (stats.len() as f32, s, a, b)
+        };
         let cfg = self.envs[0].config();
-        let max_steps = (cfg.episode_length_s / self.envs[0].policy_dt_s()).round();
         let stats = CurriculumStats {
             all_reset: true,
-            mean_episode_steps: self.finished.iter().map(|f| f.0 as f32).sum::<f32>() / k,
-            max_episode_steps: max_steps,
+            mean_episode_steps: steps / k,
+            max_episode_steps: self.envs[0].max_episode_steps() as f32,
             episode_length_s: cfg.episode_length_s,
-            lin_tracking_sum: self.finished.iter().map(|f| f.1).sum::<f32>() / k,
-            ang_tracking_sum: self.finished.iter().map(|f| f.2).sum::<f32>() / k,
+            lin_tracking_sum: lin / k,
+            ang_tracking_sum: ang / k,
             weights: [cfg.rewards.track_lin_vel_xy, cfg.rewards.track_ang_vel_z],
         };
         self.curriculum.update(&stats);
-        self.since_check.iter_mut().for_each(|b| *b = false);
+        self.latest.iter_mut().for_each(|l| *l = None);
         self.finished.clear();
     }
+}
+
+/// One environment's slices of a batched step.
+struct OneOut<'a> {
+    actor: &'a mut [f32],
+    critic: &'a mut [f32],
+    tactile: &'a mut [f32],
+    terms: &'a mut [f32],
+    reward: &'a mut f32,
+    terminated: &'a mut bool,
+    truncated: &'a mut bool,
+    ended: &'a mut Option<EpisodeEnd>,
+}
+
+/// Steps one environment, resets it when its episode ended (or its world blew up), and writes
+/// its next observation.
+fn step_one(
+    env: &mut TransportEnv,
+    action: &[f32],
+    curriculum: &Curriculum,
+    o: OneOut<'_>,
+) -> Result<()> {
+    match env.step(action) {
+        Ok(info) => {
+            *o.reward = info.reward;
+            o.terms.copy_from_slice(&info.terms);
+            *o.terminated = info.terminated;
+            *o.truncated = info.truncated;
+            *o.ended = (info.terminated || info.truncated).then(|| {
+                let s = env.episode_stats();
+                EpisodeEnd {
+                    steps: s.steps,
+                    lin_tracking_sum: s.lin_tracking_sum,
+                    ang_tracking_sum: s.ang_tracking_sum,
+                    termination: info.termination,
+                }
+            });
+        }
+        Err(EnvError::NonFinite { .. }) => {
+            let s = env.episode_stats();
+            *o.reward = 0.0;
+            o.terms.fill(0.0);
+            *o.terminated = true;
+            *o.truncated = false;
+            *o.ended = Some(EpisodeEnd {
+                steps: s.steps,
+                lin_tracking_sum: s.lin_tracking_sum,
+                ang_tracking_sum: s.ang_tracking_sum,
+                termination: Some(Termination::NonFinite),
+            });
+        }
+        Err(e) => return Err(e),
+    }
+    match o.ended {
+        Some(EpisodeEnd {
+            termination: Some(Termination::NonFinite),
+            ..
+        }) => env.recover(Some(curriculum))?,
+        Some(_) => env.reset(Some(curriculum))?,
+        None => {}
+    }
+    env.write_actor(o.actor)?;
+    env.write_critic(o.critic)?;
+    if !o.tactile.is_empty() {
+        env.write_tactile(o.tactile)?;
+    }
+    Ok(())
 }

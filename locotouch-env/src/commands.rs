@@ -1,18 +1,36 @@
-//! Velocity commands and their curriculum (the authors' rule, without their units bug).
+//! Velocity commands and their curriculum.
 //!
 //! Ranges start at +-0.2 m/s, +-0.1 m/s, +-pi/10 rad/s and grow in 20 bins per axis to the
 //! transport maxima +-0.5, +-0.25, +-pi/4. The linear axes (vx, vy together) and the yaw rate
-//! grow separately, when every environment has reset since the last check, episodes last more
-//! than 98 % of their length (compared in steps with steps: the authors compare steps with
-//! seconds, which makes the check always pass), and the mean episode sum of the tracking reward
-//! exceeds `exp(-e_th / 0.25) * weight * episode_length_s` (e_th 0.08 linear, 0.1 angular).
+//! grow separately, when every environment has reset since the last check and the mean episode
+//! sum of the tracking reward exceeds `exp(-e_th / 0.25) * weight * episode_length_s` (e_th 0.08
+//! linear, 0.1 angular); which episodes are averaged, and whether their length is checked, is
+//! the [`CurriculumGate`] (default: the authors' gate, each environment's latest episode).
 //! The two may differ by at most 4 bins. While ranges grow, each axis samples the newly added
 //! lower band with probability 0.15, the previous range with 0.7 and the new upper band with
-//! 0.15. Once every range is at its maximum, the share of standing environments drops from 0.1
-//! to 0.05 and the first 50 steps of each episode get a zero command.
+//! 0.15. Once every range is at its maximum, commands are drawn uniformly over the final ranges
+//! (as the authors' sampler does once the ranges stop changing), the share of standing
+//! environments drops from 0.1 to 0.05 and the first 50 steps of each episode get a zero
+//! command.
 
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+
+/// Which episodes decide a curriculum step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CurriculumGate {
+    /// The authors' gate (LocoTouch `mdp/curriculums.py`): each environment's latest finished
+    /// episode, checked once every environment has finished one since the last check. Their
+    /// length check compares the mean episode length in steps with 98 % of the episode length
+    /// in seconds, so it always passes; that is kept (it is what trained their policies): the
+    /// tracking sums alone decide, and they already need long episodes.
+    #[default]
+    LatestEpisode,
+    /// Stricter: every episode finished since the last check is averaged (an environment that
+    /// fails often weighs more), and the mean length must exceed 98 % of the episode in steps.
+    AllEpisodes,
+}
 
 /// Command and curriculum parameters (the random-cylinder transport task's).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,6 +57,8 @@ pub struct CommandConfig {
     pub standing_share: [f32; 2],
     /// Zero-command steps at the start of each episode, before and after. Default [0, 50].
     pub zero_command_steps: [u32; 2],
+    /// Which episodes decide a curriculum step. Default [`CurriculumGate::LatestEpisode`].
+    pub gate: CurriculumGate,
 }
 
 impl Default for CommandConfig {
@@ -54,6 +74,7 @@ impl Default for CommandConfig {
             resample_s: 8.0,
             standing_share: [0.1, 0.05],
             zero_command_steps: [0, 50],
+            gate: CurriculumGate::LatestEpisode,
         }
     }
 }
@@ -140,7 +161,12 @@ impl Curriculum {
     /// Applies the expansion rule; returns whether any range grew.
     pub fn update(&mut self, s: &CurriculumStats) -> bool {
         let c = self.config.clone();
-        if !s.all_reset || s.mean_episode_steps <= 0.98 * s.max_episode_steps {
+        // The authors compare steps with seconds (see `CurriculumGate::LatestEpisode`).
+        let length_bound = match c.gate {
+            CurriculumGate::LatestEpisode => 0.98 * s.episode_length_s,
+            CurriculumGate::AllEpisodes => 0.98 * s.max_episode_steps,
+        };
+        if !s.all_reset || s.mean_episode_steps <= length_bound {
             return false;
         }
         let good = |e_th: f32, weight: f32, sum: f32| {
@@ -164,6 +190,9 @@ impl Curriculum {
             return [0.0; 3];
         }
         let (cur, prev) = (self.ranges(), self.previous_ranges());
+        if self.finished() {
+            return std::array::from_fn(|axis| rng.random_range(-cur[axis]..=cur[axis]));
+        }
         let p = self.config.band_probs;
         let mut cmd = [0.0; 3];
         for axis in 0..3 {
@@ -219,7 +248,10 @@ mod tests {
 
     #[test]
     fn the_rule_checks_length_in_steps_tracking_and_the_bin_gap() {
-        let mut c = Curriculum::new(CommandConfig::default());
+        let mut c = Curriculum::new(CommandConfig {
+            gate: CurriculumGate::AllEpisodes,
+            ..CommandConfig::default()
+        });
         let mut s = passing([1.0, 0.5]);
         s.mean_episode_steps = 500.0; // half the episodes die early: no growth
         assert!(!c.update(&s));
@@ -232,6 +264,42 @@ mod tests {
         let mut s = passing([1.0, 0.5]);
         s.all_reset = false;
         assert!(!c.update(&s));
+    }
+
+    #[test]
+    fn after_the_last_bin_commands_are_uniform_over_the_final_ranges() {
+        let mut c = Curriculum::new(CommandConfig {
+            standing_share: [0.0, 0.0],
+            ..CommandConfig::default()
+        });
+        c.lin_bins = c.config.bins;
+        c.ang_bins = c.config.bins;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = 20_000;
+        let mut inner = 0;
+        for _ in 0..n {
+            let cmd = c.sample(&mut rng);
+            assert!(cmd[0].abs() <= 0.5 + 1e-6);
+            if cmd[0].abs() <= 0.25 {
+                inner += 1;
+            }
+        }
+        // Uniform: half inside +-0.25; the band rule would put about 0.35 there.
+        let share = inner as f32 / n as f32;
+        assert!((share - 0.5).abs() < 0.02, "inner share {share}");
+    }
+
+    #[test]
+    fn the_authors_gate_ignores_the_length_and_the_strict_gate_checks_it() {
+        let mut s = passing([1.0, 0.5]);
+        s.mean_episode_steps = 500.0; // 500 steps > 0.98 * 20 "seconds"
+        let mut authors = Curriculum::new(CommandConfig::default());
+        assert!(authors.update(&s));
+        let mut strict = Curriculum::new(CommandConfig {
+            gate: CurriculumGate::AllEpisodes,
+            ..CommandConfig::default()
+        });
+        assert!(!strict.update(&s));
     }
 
     #[test]

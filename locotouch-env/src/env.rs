@@ -173,10 +173,18 @@ pub struct Randomization {
     pub spawn_xy_m: f32,
     /// Spawn height of the base, m. Default 0.28.
     pub spawn_z_m: f32,
+    /// Spawn height offset, m (uniform +-). Default 0.
+    pub spawn_z_offset_m: f32,
     /// Joint offsets at spawn, rad (uniform +-). Default 0.03.
     pub joint_offset_rad: f32,
     /// Planar base speed at spawn, m/s (uniform +-). Default 0.01.
     pub spawn_speed_m_s: f32,
+    /// Base orientation at spawn: roll, pitch, yaw ranges `[lo, hi]`, rad (applied as
+    /// yaw * pitch * roll). Default all `[0, 0]` (the transport configs).
+    pub spawn_rpy_rad: [[f32; 2]; 3],
+    /// Base angular velocity at spawn: roll, pitch, yaw rate ranges `[lo, hi]`, rad/s, world
+    /// frame. Default all `[0, 0]`.
+    pub spawn_ang_vel_rad_s: [[f32; 2]; 3],
 }
 
 impl Default for Randomization {
@@ -189,8 +197,11 @@ impl Default for Randomization {
             base_restitution: [0.0, 0.2],
             spawn_xy_m: 0.3,
             spawn_z_m: 0.28,
+            spawn_z_offset_m: 0.0,
             joint_offset_rad: 0.03,
             spawn_speed_m_s: 0.01,
+            spawn_rpy_rad: [[0.0; 2]; 3],
+            spawn_ang_vel_rad_s: [[0.0; 2]; 3],
         }
     }
 }
@@ -203,6 +214,9 @@ pub struct Pushes {
     pub robot_interval_s: [f32; 2],
     /// Robot push velocity half-ranges (x, y, z), m/s. Default [0.4, 0.3, 0.1].
     pub robot_m_s: [f32; 3],
+    /// Robot push angular velocity ranges `[lo, hi]` (roll, pitch, yaw rates), rad/s, world
+    /// frame. Default all `[0, 0]` (the transport configs push without spin).
+    pub robot_rad_s: [[f32; 2]; 3],
     /// Interval between object pushes, s. Default [6, 8].
     pub object_interval_s: [f32; 2],
     /// Object push linear half-ranges, m/s. Default [0.3, 0.3, 0.2].
@@ -217,6 +231,7 @@ impl Default for Pushes {
         Self {
             robot_interval_s: [6.0, 10.0],
             robot_m_s: [0.4, 0.3, 0.1],
+            robot_rad_s: [[0.0; 2]; 3],
             object_interval_s: [6.0, 8.0],
             object_m_s: [0.3, 0.3, 0.2],
             object_rad_s: [PI / 20.0, PI / 20.0, PI / 5.0],
@@ -332,12 +347,55 @@ impl Default for EnvConfig {
 }
 
 impl EnvConfig {
-    /// The locomotion-only baseline: no object, the object terms weigh 0.
+    /// The transport teacher's training environment: the default task with the privileged
+    /// object state and no tactile pipeline (the teacher does not read the skin).
+    pub fn teacher() -> Self {
+        Self {
+            observations: ObservationSet {
+                object_state: true,
+                tactile: false,
+            },
+            ..Self::default()
+        }
+    }
+
+    /// The paper's "teacher without object state" ablation: the teacher's environment whose
+    /// actor sees proprioception only (the critic still sees the object).
+    pub fn teacher_without_object_state() -> Self {
+        Self {
+            observations: ObservationSet {
+                object_state: false,
+                tactile: false,
+            },
+            ..Self::default()
+        }
+    }
+
+    /// The locomotion-only baseline as the authors' locomotion configuration
+    /// (LocoTouch `config/base/locomotion_base_env_cfg.py`, `locomotion_vel_cur_base_env_cfg.py`):
+    /// no object, the object terms weigh 0, a trunk contact terminates; commands up to
+    /// +-1.0 m/s, +-0.6 m/s, +-pi/2 rad/s through the curriculum (error thresholds 0.056 /
+    /// 0.089, 10 % standing throughout, no zero-command steps); foot friction U(0.4, 2.0),
+    /// restitution U(0, 0.5); spawn offsets +-0.3 m in x and y, +-0.05 m in z; pushes every
+    /// 4-8 s of +-1.0 / +-0.6 / +-0.2 m/s with angular rates. The authors' reset and push
+    /// angle ranges are partly degenerate (roll `(-pi/6, -pi/6)`, pitch `(-pi/6, -pi/6)`, yaw
+    /// `(-pi/2, -pi/2)` at spawn; spawn rates `(-pi/4, -pi/4)`, `(-pi/4, -pi/4)`,
+    /// `(-pi/2, -pi/2)`; push roll rate `(-pi/4, -pi/4)`): that is what trained their baseline,
+    /// so it is kept as written (a fixed 30 degree roll and pitch at every spawn).
     pub fn locomotion_only() -> Self {
+        use std::f32::consts::PI;
         let gait = GaitConfig {
             task_score: TaskScore::Locomotion,
             ..GaitConfig::default()
         };
+        let commands = CommandConfig {
+            max_range: [1.0, 0.6, PI / 2.0],
+            error_threshold: [0.056, 0.089],
+            standing_share: [0.1, 0.1],
+            zero_command_steps: [0, 0],
+            ..CommandConfig::default()
+        };
+        let base = Self::default();
         Self {
             task: Task::LocomotionOnly,
             observations: ObservationSet {
@@ -346,7 +404,22 @@ impl EnvConfig {
             },
             rewards: RewardWeights::locomotion_only(),
             gait,
-            ..Self::default()
+            commands,
+            randomization: Randomization {
+                foot_friction: [0.4, 2.0],
+                foot_restitution: [0.0, 0.5],
+                spawn_z_offset_m: 0.05,
+                spawn_rpy_rad: [[-PI / 6.0; 2], [-PI / 6.0; 2], [-PI / 2.0; 2]],
+                spawn_ang_vel_rad_s: [[-PI / 4.0; 2], [-PI / 4.0; 2], [-PI / 2.0; 2]],
+                ..base.randomization.clone()
+            },
+            pushes: Pushes {
+                robot_interval_s: [4.0, 8.0],
+                robot_m_s: [1.0, 0.6, 0.2],
+                robot_rad_s: [[-PI / 4.0; 2], [-PI / 4.0, PI / 4.0], [-PI / 2.0, PI / 2.0]],
+                ..base.pushes.clone()
+            },
+            ..base
         }
     }
 }
@@ -362,6 +435,54 @@ pub struct StepInfo {
     pub terminated: bool,
     /// The episode ended by its time limit.
     pub truncated: bool,
+    /// Why it failed (`Some` exactly when `terminated`).
+    pub termination: Option<Termination>,
+}
+
+/// Why an episode failed (the first condition that held, in this order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Termination {
+    /// The base tilted past `max_tilt_rad`.
+    Tilt,
+    /// The base fell below `min_base_height_m`.
+    BaseHeight,
+    /// A hip touched something harder than `hip_force_n`.
+    HipContact,
+    /// (Locomotion only) the trunk touched something harder than `trunk_force_n`.
+    TrunkContact,
+    /// (Transport) the object's centre fell below the base's.
+    ObjectBelow,
+    /// (Transport, cylinders) the object rolled past `object_roll_rad`.
+    ObjectRolled,
+    /// The simulation went non-finite; the environment was reset ([`crate::BatchEnv`]).
+    NonFinite,
+}
+
+impl Termination {
+    /// Every cause, in the order of the checks.
+    pub const ALL: [Termination; 7] = [
+        Termination::Tilt,
+        Termination::BaseHeight,
+        Termination::HipContact,
+        Termination::TrunkContact,
+        Termination::ObjectBelow,
+        Termination::ObjectRolled,
+        Termination::NonFinite,
+    ];
+
+    /// A short name for logs (`tilt`, `base_height`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Termination::Tilt => "tilt",
+            Termination::BaseHeight => "base_height",
+            Termination::HipContact => "hip_contact",
+            Termination::TrunkContact => "trunk_contact",
+            Termination::ObjectBelow => "object_below",
+            Termination::ObjectRolled => "object_rolled",
+            Termination::NonFinite => "non_finite",
+        }
+    }
 }
 
 /// Episode-level bookkeeping, for logging and the curriculum.
@@ -381,6 +502,8 @@ pub struct EpisodeStats {
 pub struct TransportEnv {
     config: EnvConfig,
     world: World,
+    /// The world to restart from after a blow-up (`None`: rebuild the Go1 model).
+    pristine: Option<Box<World>>,
     rng: ChaCha8Rng,
     obs: ObservationBuilder,
     gait_reward: GaitReward,
@@ -398,10 +521,13 @@ pub struct TransportEnv {
     targets: [f32; NUM_JOINTS],
     ddq: [f32; NUM_JOINTS],
     foot_max_force: [f32; 4],
+    /// Largest force on each limb over the policy step (reused, no allocation per step).
+    limb_max: Vec<f32>,
     object_touched: bool,
     object_spec: Option<ObjectSpec>,
     episode: EpisodeStats,
     last_episode: Option<EpisodeStats>,
+    last_termination: Option<Termination>,
     next_command_s: f32,
     next_robot_push_s: f32,
     next_object_push_s: f32,
@@ -445,11 +571,33 @@ impl TransportEnv {
     /// Builds the environment on the Go1 model; every random draw comes from `seed`.
     pub fn new(config: EnvConfig, seed: u64) -> Result<Self> {
         let world = World::go1(config.physics.clone())?;
-        Self::with_world(config, world, seed)
+        Self::build(config, world, seed, None)
     }
 
     /// Builds the environment on a given world (another robot model).
     pub fn with_world(config: EnvConfig, world: World, seed: u64) -> Result<Self> {
+        let pristine = Box::new(world.clone());
+        Self::build(config, world, seed, Some(pristine))
+    }
+
+    /// Replaces a world that went non-finite by a fresh one (the Go1 model, or the world given
+    /// to [`TransportEnv::with_world`]) and starts a new episode.
+    pub fn recover(&mut self, curriculum: Option<&Curriculum>) -> Result<()> {
+        self.world = match &self.pristine {
+            Some(w) => (**w).clone(),
+            None => World::go1(self.config.physics.clone())?,
+        };
+        self.last_episode = Some(self.episode);
+        self.last_termination = Some(Termination::NonFinite);
+        self.reset(curriculum)
+    }
+
+    fn build(
+        config: EnvConfig,
+        world: World,
+        seed: u64,
+        pristine: Option<Box<World>>,
+    ) -> Result<Self> {
         if config.decimation == 0 {
             return Err(EnvError::InvalidConfig {
                 name: "decimation",
@@ -518,6 +666,7 @@ impl TransportEnv {
         let replayer = Replayer::new(tactile_model.clone(), ReplayConfig::default())
             .map_err(|e| EnvError::Model(format!("tactile replay: {e}")))?;
         let mut env = Self {
+            pristine,
             replayer,
             curriculum: Curriculum::new(config.commands.clone()),
             config,
@@ -537,10 +686,12 @@ impl TransportEnv {
             targets: [0.0; NUM_JOINTS],
             ddq: [0.0; NUM_JOINTS],
             foot_max_force: [0.0; 4],
+            limb_max: Vec::new(),
             object_touched: false,
             object_spec: None,
             episode: EpisodeStats::default(),
             last_episode: None,
+            last_termination: None,
             next_command_s: 0.0,
             next_robot_push_s: 0.0,
             next_object_push_s: 0.0,
@@ -584,9 +735,48 @@ impl TransportEnv {
         self.config.physics.dt_s * self.config.decimation as f32
     }
 
+    /// Moves the episode in progress to policy step `step` (the authors'
+    /// `init_at_random_ep_len`: after a batch reset, episodes start at random points of their
+    /// length, so that time-outs and the zero-command steps do not fall on every world at
+    /// once). The command and push clocks move with it; the world is not touched.
+    pub fn set_episode_step(&mut self, step: u32) {
+        let shift = (step as f32 - self.episode.steps as f32) * self.policy_dt_s();
+        self.episode.steps = step;
+        self.next_command_s += shift;
+        self.next_robot_push_s += shift;
+        self.next_object_push_s += shift;
+    }
+
+    /// Policy steps of a whole episode (`episode_length_s / policy step`, rounded).
+    pub fn max_episode_steps(&self) -> u32 {
+        (self.config.episode_length_s / self.policy_dt_s()).round() as u32
+    }
+
     /// The statistics of the episode in progress.
     pub fn episode_stats(&self) -> EpisodeStats {
         self.episode
+    }
+
+    /// The gait reward's state (foot timers at the physics rate, swing memories).
+    pub fn gait_state(&self) -> &GaitState {
+        &self.gait
+    }
+
+    /// Why the last finished episode failed (`None`: it timed out, or none finished yet).
+    pub fn last_termination(&self) -> Option<Termination> {
+        self.last_termination
+    }
+
+    /// Velocity tracking errors now: planar `|v_cmd - v|` in the base frame, m/s, and
+    /// `|w_cmd - w_z|`, rad/s, with whether a non-zero command is in force.
+    pub fn tracking_errors(&self) -> (f32, f32, bool) {
+        let s = self.world.robot_state();
+        let inv = rotation_from_wxyz(s.base_quat_wxyz).inverse();
+        let v = inv * Vector::from(s.base_lin_vel_w);
+        let w = inv * Vector::from(s.base_ang_vel_w);
+        let c = self.effective_command();
+        let lin = ((c[0] - v.x).powi(2) + (c[1] - v.y).powi(2)).sqrt();
+        (lin, (c[2] - w.z).abs(), c.iter().any(|x| *x != 0.0))
     }
 
     /// The statistics of the last finished episode.
@@ -777,8 +967,19 @@ impl TransportEnv {
         self.world.set_base_added_mass(added)?;
         self.world.set_foot_material(ff, fr);
         self.world.set_base_material(bf, br);
-        self.world
-            .place_robot([x, y, r.spawn_z_m], [1.0, 0.0, 0.0, 0.0], &q, v)?;
+        // Degenerate ranges draw nothing (the transport defaults keep their random streams).
+        let z0 = r.spawn_z_m + sym(&mut self.rng, r.spawn_z_offset_m);
+        let rpy = r.spawn_rpy_rad.map(|range| uniform(&mut self.rng, range));
+        let spin = r
+            .spawn_ang_vel_rad_s
+            .map(|range| uniform(&mut self.rng, range));
+        let base_rot = Rotation::from_rotation_z(rpy[2])
+            * Rotation::from_rotation_y(rpy[1])
+            * Rotation::from_rotation_x(rpy[0]);
+        self.world.place_robot([x, y, z0], wxyz(base_rot), &q, v)?;
+        if spin.iter().any(|w| *w != 0.0) {
+            self.world.push_robot_with_spin([0.0; 3], spin);
+        }
         if self.config.task == Task::Transport {
             let spec = self.sample_object();
             let o = &self.config.objects;
@@ -793,7 +994,7 @@ impl TransportEnv {
             } else {
                 0.0
             };
-            let z = r.spawn_z_m + self.world.spec().skin_top_z_m + gap + spec.shape.rest_height_m();
+            let z = z0 + self.world.spec().skin_top_z_m + gap + spec.shape.rest_height_m();
             let rot = Rotation::from_rotation_z(yaw) * Rotation::from_rotation_y(spin);
             if self.object_spec.is_some_and(|s| s.shape == spec.shape) && self.world.has_object() {
                 self.world.place_object([x + ox, y + oy, z], wxyz(rot), v);
@@ -965,7 +1166,8 @@ impl TransportEnv {
             .apply(action, &mut self.scaled_action, &mut self.targets)?;
         let dt = self.config.physics.dt_s;
         self.foot_max_force = [0.0; 4];
-        let mut limb_max = vec![0.0f32; self.contacts.limb_force_n.len()];
+        let mut limb_max = std::mem::take(&mut self.limb_max);
+        limb_max.clear();
         let mut hip_max = 0.0f32;
         let mut trunk_max = 0.0f32;
         let mut dq_before = self.world.robot_state().dq;
@@ -977,6 +1179,11 @@ impl TransportEnv {
                 *a = (now - before) / dt;
             }
             dq_before = dq;
+            // The foot timers run at the physics rate (the authors' contact sensor, 5 ms):
+            // f_sym's tolerance band is only 2-3 policy steps wide.
+            let down: [bool; 4] =
+                std::array::from_fn(|f| self.contacts.foot_force_n[f] > self.config.foot_contact_n);
+            self.gait.advance(down, f64::from(dt));
             for f in 0..4 {
                 self.foot_max_force[f] = self.foot_max_force[f].max(self.contacts.foot_force_n[f]);
             }
@@ -999,7 +1206,12 @@ impl TransportEnv {
             let p = self.config.pushes.robot_m_s;
             let rng = &mut self.rng;
             let d = [sym(rng, p[0]), sym(rng, p[1]), sym(rng, p[2])];
-            self.world.push_robot(d);
+            let w = self
+                .config
+                .pushes
+                .robot_rad_s
+                .map(|range| uniform(rng, range));
+            self.world.push_robot_with_spin(d, w);
             self.next_robot_push_s += uniform(&mut self.rng, self.config.pushes.robot_interval_s);
         }
         if t >= self.next_object_push_s && self.world.has_object() {
@@ -1016,10 +1228,12 @@ impl TransportEnv {
         // After the pushes: rewards and observations see the pushed velocities.
         let state = self.world.robot_state();
         let info = self.evaluate(&state, &last, &limb_max, hip_max, trunk_max);
+        self.limb_max = limb_max;
         let (p, o) = self.frames(&state);
         self.obs.push(&p, o.as_ref());
         if info.terminated || info.truncated {
             self.last_episode = Some(self.episode);
+            self.last_termination = info.termination;
         }
         Ok(info)
     }
@@ -1083,9 +1297,9 @@ impl TransportEnv {
         if self.world.is_finite() {
             Ok(())
         } else {
-            Err(EnvError::Model(
-                "the simulation produced a non-finite state".into(),
-            ))
+            Err(EnvError::NonFinite {
+                time_s: self.world.time_s(),
+            })
         }
     }
 
@@ -1110,10 +1324,7 @@ impl TransportEnv {
         let foot_speed: [f32; 4] = feet.map(|(_, v)| (v[0] * v[0] + v[1] * v[1]).sqrt());
         let foot_z: [f32; 4] = feet.map(|(p, _)| p[2]);
         let planar_speed = (v_b.x * v_b.x + v_b.y * v_b.y).sqrt();
-        let contacts_now: [bool; 4] =
-            std::array::from_fn(|f| self.foot_max_force[f] > c.foot_contact_n);
         let dt_policy = self.policy_dt_s();
-        self.gait.advance(contacts_now, f64::from(dt_policy));
         // Object quantities.
         let object = self.world.object_state();
         let (mut obj_terms, mut object_xy_yaw) = ([0.0f32; 6], None);
@@ -1168,15 +1379,24 @@ impl TransportEnv {
             .gait_reward
             .evaluate(&mut self.gait, cmd.map(f64::from), &task)
             .gait as f32;
-        // Terminations.
+        // Terminations, the first that holds named.
         let tilt = (-g_b.z).clamp(-1.0, 1.0).acos();
-        let mut terminated = tilt > c.terminations.max_tilt_rad
-            || s.base_pos_w[2] < c.terminations.min_base_height_m
-            || hip_max > c.terminations.hip_force_n;
-        match c.task {
-            Task::LocomotionOnly => terminated |= trunk_max > c.terminations.trunk_force_n,
-            Task::Transport => terminated |= object_below || object_rolled,
-        }
+        let termination = if tilt > c.terminations.max_tilt_rad {
+            Some(Termination::Tilt)
+        } else if s.base_pos_w[2] < c.terminations.min_base_height_m {
+            Some(Termination::BaseHeight)
+        } else if hip_max > c.terminations.hip_force_n {
+            Some(Termination::HipContact)
+        } else if c.task == Task::LocomotionOnly && trunk_max > c.terminations.trunk_force_n {
+            Some(Termination::TrunkContact)
+        } else if c.task == Task::Transport && object_below {
+            Some(Termination::ObjectBelow)
+        } else if c.task == Task::Transport && object_rolled {
+            Some(Termination::ObjectRolled)
+        } else {
+            None
+        };
+        let terminated = termination.is_some();
         let truncated = !terminated && self.episode_time_s() >= c.episode_length_s - 1e-6;
         let ranges = self.world.joint_ranges();
         let raw = [
@@ -1224,6 +1444,7 @@ impl TransportEnv {
             terms,
             terminated,
             truncated,
+            termination,
         }
     }
 }

@@ -36,12 +36,32 @@ pub enum EnvError {
         /// What is wrong.
         message: String,
     },
+    /// The simulation produced a non-finite state (a world that blew up); `BatchEnv` resets
+    /// such a world and reports it as terminated.
+    #[error("the simulation produced a non-finite state at t = {time_s} s")]
+    NonFinite {
+        /// The world's time, s.
+        time_s: f64,
+    },
     /// A robot model file could not be used.
     #[error("robot model: {0}")]
     Model(String),
     /// I/O on a recording or a model file.
     #[error("recording I/O: {0}")]
     Io(#[from] std::io::Error),
+}
+
+/// A buffer of `got` values where `expected` are needed is a [`EnvError::Size`].
+pub(crate) fn check_size(what: &'static str, expected: usize, got: usize) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(EnvError::Size {
+            what,
+            expected,
+            got,
+        })
+    }
 }
 
 /// Shorthand for results in this crate.

@@ -57,16 +57,18 @@ mod error;
 mod observation;
 pub mod recording;
 pub mod rewards;
+#[cfg(feature = "policy")]
+pub mod training;
 #[cfg(feature = "sim")]
 pub mod world;
 
 pub use action::{ActionMap, Joint, NUM_JOINTS, default_joint_pos, joint_index, sdk_target_limits};
 #[cfg(feature = "sim")]
-pub use batch::{BatchEnv, BatchStep};
+pub use batch::{BatchEnv, BatchStep, EpisodeEnd, StepOut};
 #[cfg(feature = "sim")]
 pub use env::{
     EnvConfig, ObjectDistribution, ObjectKind, SensorDefects, SkinContact, StepInfo, Task,
-    TransportEnv,
+    Termination, TransportEnv,
 };
 pub use error::{EnvError, Result};
 pub use observation::{

@@ -306,15 +306,7 @@ impl ObservationBuilder {
     }
 
     fn check(what: &'static str, expected: usize, got: usize) -> Result<()> {
-        if expected == got {
-            Ok(())
-        } else {
-            Err(EnvError::Size {
-                what,
-                expected,
-                got,
-            })
-        }
+        crate::error::check_size(what, expected, got)
     }
 
     /// The noisy proprioception group (270): what teacher and student both see first.

@@ -48,6 +48,44 @@ pub enum MotorModel {
     DcMotor,
 }
 
+/// How contact friction and restitution combine between two colliders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum MaterialCombine {
+    /// As the authors' PhysX scene resolves it: the ground's rule is `multiply` (friction 1,
+    /// restitution 0), the robot's and the object's the default `average`, and the
+    /// higher-priority rule of a pair wins (average < min < multiply < max, in PhysX and
+    /// rapier alike): feet on the ground multiply (no bounce), the object on the back averages.
+    #[default]
+    PhysX,
+    /// Friction multiplied and restitution the larger of the two, on every pair (the rules
+    /// the discrepancy workflow's dynamics tier was built and tested with).
+    MultiplyMax,
+}
+
+impl MaterialCombine {
+    /// (friction rule, restitution rule) of the robot's and the object's colliders.
+    fn bodies(self) -> (CoefficientCombineRule, CoefficientCombineRule) {
+        match self {
+            MaterialCombine::PhysX => (
+                CoefficientCombineRule::Average,
+                CoefficientCombineRule::Average,
+            ),
+            MaterialCombine::MultiplyMax => (
+                CoefficientCombineRule::Multiply,
+                CoefficientCombineRule::Max,
+            ),
+        }
+    }
+
+    /// The ground's restitution rule.
+    fn ground_restitution(self) -> CoefficientCombineRule {
+        match self {
+            MaterialCombine::PhysX => CoefficientCombineRule::Multiply,
+            MaterialCombine::MultiplyMax => CoefficientCombineRule::Average,
+        }
+    }
+}
+
 /// One joint's motor command in the Go1's servo law (see [`World::step_motors`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct MotorCommand {
@@ -92,8 +130,18 @@ pub struct PhysicsConfig {
     /// PD damping, N m s / rad. Default 0.5.
     pub kd: f32,
     /// Joint velocity limits (hip, thigh, calf), rad/s, used by [`MotorModel::DcMotor`].
-    /// Default [30.1, 30.1, 20.06] (unitree_ros Go1).
+    /// Default [30, 30, 30]: the authors' actuator (`DCMotorCfg`, velocity limit 30 on every
+    /// joint). The Go1's own figures (unitree_ros) are [30.1, 30.1, 20.06].
     pub velocity_limit_rad_s: [f32; 3],
+    /// Torque limits (hip, thigh, calf), N m; `None`: the model file's actuator ranges (the
+    /// Go1 model: 23.7, 23.7, 35.55). Default `Some([23.5, 23.5, 23.5])`: the authors'
+    /// actuator (effort limit and saturation 23.5 on every joint).
+    pub torque_limit_nm: Option<[f32; 3]>,
+    /// Contacts between the robot's own links (other than a joint's two bodies), as the
+    /// authors' robot has them (self-collisions on). Default true.
+    pub self_collisions: bool,
+    /// How friction and restitution combine. Default [`MaterialCombine::PhysX`].
+    pub materials: MaterialCombine,
     /// How PD commands become torques. Default [`MotorModel::DcMotor`].
     pub motor: MotorModel,
     /// Delay between a joint target and the motor acting on it, s (rounded to whole physics
@@ -110,7 +158,10 @@ impl Default for PhysicsConfig {
             ground_friction: 1.0,
             kp: 25.0,
             kd: 0.5,
-            velocity_limit_rad_s: [30.1, 30.1, 20.06],
+            velocity_limit_rad_s: [30.0, 30.0, 30.0],
+            torque_limit_nm: Some([23.5, 23.5, 23.5]),
+            self_collisions: true,
+            materials: MaterialCombine::PhysX,
             motor: MotorModel::DcMotor,
             actuator_latency_s: 0.0,
         }
@@ -421,6 +472,14 @@ impl World {
         let mut impulse_joints = ImpulseJointSet::new();
         let handles =
             robot.insert_using_impulse_joints(&mut bodies, &mut colliders, &mut impulse_joints);
+        // A joint's two bodies overlap at the joint by construction (MuJoCo filters such
+        // parent-child pairs too): no contacts between them. (Without self-collisions the
+        // collision groups already keep the robot's links apart.)
+        if config.self_collisions {
+            for (_, j) in impulse_joints.iter_mut() {
+                j.data.set_contacts_enabled(false);
+            }
+        }
         let body_handle = |name: &str| -> Result<RigidBodyHandle> {
             body_map
                 .get(name)
@@ -476,7 +535,13 @@ impl World {
                 .force_range
                 .or(a.actuator.ctrl_range)
                 .ok_or_else(|| model_err(format!("actuator {k} has no force or ctrl range")))?;
-            let torque_limit = (range[1].abs().max(range[0].abs()) as f32) * gear.abs().max(1e-9);
+            let torque_limit = match config.torque_limit_nm {
+                Some(t) => t[k % 3],
+                None => (range[1].abs().max(range[0].abs()) as f32) * gear.abs().max(1e-9),
+            };
+            if !(torque_limit.is_finite() && torque_limit > 0.0) {
+                return Err(cfg_err("torque_limit_nm", "must be finite and > 0"));
+            }
             let lim = data.limits(JointAxis::AngX);
             joints.push(JointInfo {
                 parent: jh.link1,
@@ -537,11 +602,18 @@ impl World {
                 collider_role.insert(c, role);
             }
         }
+        // Materials combine as `PhysicsConfig::materials` says (default: the authors' scene).
+        let (friction_rule, restitution_rule) = config.materials.bodies();
+        let robot_filter = if config.self_collisions {
+            GROUP_GROUND | GROUP_OBJECT | GROUP_ROBOT
+        } else {
+            GROUP_GROUND | GROUP_OBJECT
+        };
         for (c, co) in colliders.iter_mut() {
             if collider_role.contains_key(&c) {
                 co.set_collision_groups(InteractionGroups::new(
                     GROUP_ROBOT,
-                    GROUP_GROUND | GROUP_OBJECT,
+                    robot_filter,
                     InteractionTestMode::And,
                 ));
             } else {
@@ -551,10 +623,10 @@ impl World {
                     InteractionTestMode::And,
                 ));
             }
-            co.set_friction_combine_rule(CoefficientCombineRule::Multiply);
+            co.set_friction_combine_rule(friction_rule);
             // The loader turns on its contact hooks for every collider; the world installs none.
             co.set_active_hooks(ActiveHooks::empty());
-            co.set_restitution_combine_rule(CoefficientCombineRule::Max);
+            co.set_restitution_combine_rule(restitution_rule);
         }
         if let Some(ob) = object_body {
             let c = bodies[ob]
@@ -575,6 +647,8 @@ impl World {
             ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
                 .friction(config.ground_friction)
                 .friction_combine_rule(CoefficientCombineRule::Multiply)
+                .restitution(0.0)
+                .restitution_combine_rule(config.materials.ground_restitution())
                 .collision_groups(InteractionGroups::new(
                     GROUP_GROUND,
                     GROUP_ROBOT | GROUP_OBJECT,
@@ -766,8 +840,8 @@ impl World {
                 .mass(spec.mass_kg)
                 .friction(spec.friction)
                 .restitution(spec.restitution)
-                .friction_combine_rule(CoefficientCombineRule::Multiply)
-                .restitution_combine_rule(CoefficientCombineRule::Max)
+                .friction_combine_rule(self.config.materials.bodies().0)
+                .restitution_combine_rule(self.config.materials.bodies().1)
                 .collision_groups(InteractionGroups::new(
                     GROUP_OBJECT,
                     Group::ALL,
@@ -870,11 +944,22 @@ impl World {
 
     /// Adds `delta_w` (m/s) to the velocity of every robot link (a push).
     pub fn push_robot(&mut self, delta_w: [f32; 3]) {
-        let d = Vector::from(delta_w);
+        self.push_robot_with_spin(delta_w, [0.0; 3]);
+    }
+
+    /// Adds `lin_w` (m/s) to the base's velocity and `ang_w` (rad/s) to its angular velocity,
+    /// world frame, and moves every link with the base (a push that also spins the robot, as
+    /// IsaacLab's `push_by_setting_velocity` on the root).
+    pub fn push_robot_with_spin(&mut self, lin_w: [f32; 3], ang_w: [f32; 3]) {
+        let (d, w) = (Vector::from(lin_w), Vector::from(ang_w));
+        let centre = self.state.bodies[self.base].translation();
         for h in &self.robot_bodies {
             if let Some(rb) = self.state.bodies.get_mut(*h) {
-                let v = rb.linvel() + d;
+                let r = rb.translation() - centre;
+                let v = rb.linvel() + d + w.cross(r);
                 rb.set_linvel(v, true);
+                let a = rb.angvel() + w;
+                rb.set_angvel(a, true);
             }
         }
     }

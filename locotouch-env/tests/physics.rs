@@ -456,14 +456,25 @@ fn motor_commands_with_the_configured_gains_step_exactly_like_position_targets()
     }
     assert_eq!(a.robot_state(), b.robot_state());
     // A feed-forward torque alone turns the joint its way; gains come from the command.
-    let mut c = World::go1(cfg.clone()).unwrap();
+    // (Against the same limp robot without it: the collapsing legs touch each other.)
+    let (mut c, mut limp) = (
+        World::go1(cfg.clone()).unwrap(),
+        World::go1(cfg.clone()).unwrap(),
+    );
     let mut cmds = [MotorCommand::default(); 12];
     cmds[0].tau_ff_nm = 2.0; // FR hip
     for _ in 0..20 {
         c.step_motors(&cmds).unwrap();
+        limp.step_motors(&[MotorCommand::default(); 12]).unwrap();
     }
     let s = c.robot_state();
-    assert!(s.dq[0] > 0.1 && (s.tau[0] - 2.0).abs() < 1e-6, "{:?}", s.dq);
+    let r = limp.robot_state();
+    assert!(
+        s.dq[0] > r.dq[0] + 0.02 && (s.tau[0] - 2.0).abs() < 1e-6,
+        "{:?} against {:?}",
+        s.dq,
+        r.dq
+    );
     cmds[3].kd = f32::NAN;
     assert!(c.step_motors(&cmds).is_err(), "a NaN gain is refused");
 }

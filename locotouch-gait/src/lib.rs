@@ -47,6 +47,6 @@ pub use error::{GaitError, Result};
 pub use fsym::{Breakpoints, FsymParams};
 pub use legs::Leg;
 pub use reward::{
-    FootTimers, GaitBatch, GaitConfig, GaitReward, GaitState, GaitTerms, Symmetry, TaskScore,
-    TaskState,
+    FootTimers, GaitBatch, GaitConfig, GaitReward, GaitState, GaitTerms, RewardForm, Symmetry,
+    TaskScore, TaskState,
 };

@@ -1,7 +1,17 @@
 //! Foot air-time bookkeeping and the adaptive trotting gait reward.
 //!
-//! `r_gait = 1/2 sum_{(i,j) in diag} gamma_sym 1{c_i = c_j} + 1/4 sum_{(i,j) in lat} 1{c_i != c_j}`
-//! (the paper's equation), with the authors' timing windows:
+//! Two forms ([`RewardForm`]), both with the authors' timing windows below:
+//!
+//! - [`RewardForm::Code`] (default: the form of the authors' code, which trained the published
+//!   policies, LocoTouch `locotouch/mdp/rewards.py`, `AdaptiveSymmetricGaitReward`): a diagonal
+//!   pair in swing scores `1 + bonus` (bonus = f_sym, a positive one scaled by alpha_task), a
+//!   pair in stance scores 1; `r_gait = (mean of the two diagonal terms + mean of the four
+//!   lateral terms) / 2`. A swing therefore scores above stance when f_sym > 0.
+//! - [`RewardForm::Paper`] (the paper's equation):
+//!   `r_gait = 1/2 sum_{(i,j) in diag} gamma_sym 1{c_i = c_j} + 1/4 sum_{(i,j) in lat} 1{c_i != c_j}`,
+//!   where a pair in swing scores gamma_sym alone, so a swing never scores above stance.
+//!
+//! Timing windows:
 //!
 //! - a diagonal pair counts in **stance** when both feet have been in contact for (tau, 0.5 s),
 //!   with `gamma_sym = 1`; in **swing** when both have been in the air for (tau, 0.5 s), with
@@ -24,10 +34,10 @@
 //! - This pair not valid, the other valid: `t_prev` is unknown, so the pair is given the
 //!   benefit of the doubt, `f_sym = r(t)` (the `d <= 0` branch; the authors' code does the same
 //!   since its cleared memory reads 0).
-//! - Neither valid (after a reset or a command change): `f_sym = r(t)`, the ramp towards a
-//!   low stepping frequency. The authors' code gives 0 here, which makes the first swings
-//!   after every command change worth no more than standing; the ramp keeps the incentive to
-//!   step while the memories refill. Documented deviation.
+//! - Neither valid (after a reset or a command change): in the code form the bonus is 0, as in
+//!   the authors' code (the swing scores 1, as stance does); in the paper form `f_sym = r(t)`,
+//!   the ramp towards a low stepping frequency (with gamma alone, a 0 would make every swing
+//!   after a command change worth nothing).
 
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +54,18 @@ pub enum Symmetry {
     Adaptive,
     /// `gamma_sym = 1` (the paper's symmetry ablation baseline).
     Constant,
+}
+
+/// How the gait terms are combined (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardForm {
+    /// The authors' code: swing `1 + bonus`, stance 1, `(diagonal mean + lateral mean) / 2`;
+    /// no bonus without a valid memory.
+    #[default]
+    Code,
+    /// The paper's equation: swing `gamma_sym`, stance 1, `diagonal sum / 2 + lateral sum / 4`.
+    Paper,
 }
 
 /// How the task-performance score alpha_task is computed.
@@ -66,6 +88,8 @@ pub struct GaitConfig {
     pub fsym: FsymParams,
     /// Adaptive (f_sym) or constant gamma_sym. Default [`Symmetry::Adaptive`].
     pub symmetry: Symmetry,
+    /// How the terms combine. Default [`RewardForm::Code`] (the authors' code).
+    pub form: RewardForm,
     /// How alpha_task is computed. Default [`TaskScore::Transport`].
     pub task_score: TaskScore,
     /// Timer threshold tau: a timer above it counts as running, s. Default 1e-6.
@@ -101,6 +125,7 @@ impl Default for GaitConfig {
         Self {
             fsym: FsymParams::default(),
             symmetry: Symmetry::Adaptive,
+            form: RewardForm::Code,
             task_score: TaskScore::Transport,
             judge_time_s: 1e-6,
             air_time_bound_s: 0.5,
@@ -313,9 +338,10 @@ pub struct TaskState {
 pub struct GaitTerms {
     /// The total gait reward r_gait (unweighted).
     pub gait: f64,
-    /// The diagonal part, `1/2 sum gamma_sym 1{c_i = c_j}`.
+    /// The diagonal part: the mean of the two pairs' terms (code form: swing `1 + bonus`,
+    /// stance 1; paper form: swing gamma_sym, stance 1).
     pub diagonal: f64,
-    /// The lateral part, `1/4 sum 1{c_i != c_j}`.
+    /// The lateral part: the mean of the four lateral pairs' terms.
     pub lateral: f64,
     /// The stance reward under a zero command (0 otherwise).
     pub stance: f64,
@@ -449,13 +475,13 @@ impl GaitReward {
             let min = c.memory_min_s.max(tau);
             (ma > min && mb > min).then_some(0.5 * (ma + mb))
         };
+        let code = c.form == RewardForm::Code;
         let mut diagonal = 0.0;
         let mut f_sym = [None; 2];
         for (p, &(a, b)) in Leg::DIAGONAL_PAIRS.iter().enumerate() {
             let (i, j) = (a.index(), b.index());
-            if in_stance(i) && in_stance(j) {
-                diagonal += 1.0;
-            } else if in_air(i) && in_air(j) {
+            if in_air(i) && in_air(j) {
+                // The code form tests swing first (a pair cannot be in both).
                 let gamma = match c.symmetry {
                     Symmetry::Constant => 1.0,
                     Symmetry::Adaptive => {
@@ -465,17 +491,22 @@ impl GaitReward {
                         let f = match (mine, other) {
                             (Some(t_prev), Some(t_ref)) => c.fsym.f_sym(t_curr, t_prev, t_ref),
                             (Some(_), None) => c.fsym.f_lb,
-                            (None, _) => c.fsym.ramp(t_curr),
+                            (None, Some(_)) => c.fsym.ramp(t_curr),
+                            (None, None) if code => 0.0,
+                            (None, None) => c.fsym.ramp(t_curr),
                         };
                         f_sym[p] = Some(f);
-                        if f > 0.0 {
+                        let scaled = if f > 0.0 {
                             (1.0 - c.task_ratio + c.task_ratio * alpha_task) * f
                         } else {
                             f
-                        }
+                        };
+                        if code { 1.0 + scaled } else { scaled }
                     }
                 };
                 diagonal += gamma;
+            } else if in_stance(i) && in_stance(j) {
+                diagonal += 1.0;
             }
         }
         let mut lateral = 0.0;
@@ -492,8 +523,13 @@ impl GaitReward {
             }
         }
         let (diagonal, lateral) = (0.5 * diagonal, 0.25 * lateral);
+        let gait = if code {
+            0.5 * (diagonal + lateral)
+        } else {
+            diagonal + lateral
+        };
         GaitTerms {
-            gait: diagonal + lateral,
+            gait,
             diagonal,
             lateral,
             stance: 0.0,

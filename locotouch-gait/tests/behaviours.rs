@@ -3,8 +3,8 @@
 #![allow(clippy::unwrap_used)]
 
 use locotouch_gait::{
-    FsymParams, GaitBatch, GaitConfig, GaitError, GaitReward, GaitState, GaitTerms, Leg, Symmetry,
-    TaskState,
+    FsymParams, GaitBatch, GaitConfig, GaitError, GaitReward, GaitState, GaitTerms, Leg,
+    RewardForm, Symmetry, TaskState,
 };
 use proptest::prelude::*;
 
@@ -98,7 +98,17 @@ const A_DOWN: [bool; 4] = [true, false, false, true];
 const B_DOWN: [bool; 4] = [false, true, true, false];
 const CMD: [f64; 3] = [0.3, 0.0, 0.0];
 
+/// The paper's form (most branch tests below check gamma_sym as the paper writes it).
 fn reward() -> GaitReward {
+    GaitReward::new(GaitConfig {
+        form: RewardForm::Paper,
+        ..GaitConfig::default()
+    })
+    .unwrap()
+}
+
+/// The authors' code form (the default).
+fn code_reward() -> GaitReward {
     GaitReward::new(GaitConfig::default()).unwrap()
 }
 
@@ -283,9 +293,62 @@ fn the_first_landing_after_reset_is_not_recorded() {
 }
 
 #[test]
+fn the_code_form_scores_a_swing_one_plus_its_bonus_and_halves_the_sum() {
+    let r = code_reward();
+    assert_eq!(r.config().form, RewardForm::Code);
+    let task = TaskState {
+        lin_vel_error_xy_m_s: 0.1,
+        ang_vel_error_z_rad_s: 0.0,
+        object_xy_in_yaw_frame_m: Some([0.02, 0.0]),
+    };
+    let mut s = trotting(&r, &task);
+    // Pair A swings 0.1 s with equal memories: bonus = alpha * 0.4; pair B in stance: 1.
+    let terms = hold(&r, &mut s, B_DOWN, 5, CMD, &task);
+    let alpha = r.task_score(CMD, &task);
+    assert!((terms.f_sym[0].unwrap() - 0.4).abs() < 1e-9);
+    let diagonal = 0.5 * ((1.0 + alpha * 0.4) + 1.0);
+    assert!(
+        (terms.diagonal - diagonal).abs() < 1e-9,
+        "{}",
+        terms.diagonal
+    );
+    // A trot alternates every lateral pair: lateral mean 1.
+    assert_eq!(terms.lateral, 1.0);
+    assert!((terms.gait - 0.5 * (diagonal + 1.0)).abs() < 1e-9);
+    // A swing scores above stance in this form (the paper's form never does).
+    let paper = reward();
+    let mut sp = trotting(&paper, &task);
+    let tp = hold(&paper, &mut sp, B_DOWN, 5, CMD, &task);
+    assert!(terms.diagonal > 1.0 - 1e-12 && tp.diagonal < 1.0);
+}
+
+#[test]
+fn the_code_form_penalises_unscaled_and_gives_no_bonus_without_memories() {
+    let r = code_reward();
+    let good = TaskState::default();
+    let mut s = trotting(&r, &good);
+    hold(&r, &mut s, B_DOWN, 15, CMD, &good);
+    hold(&r, &mut s, A_DOWN, 10, CMD, &good);
+    let terms = hold(&r, &mut s, B_DOWN, 14, CMD, &good);
+    assert!((terms.f_sym[0].unwrap() + 5.0).abs() < 1e-12);
+    // Pair A: 1 - 5; pair B in stance for 0.28 s: 1.
+    assert!((terms.diagonal - 0.5 * ((1.0 - 5.0) + 1.0)).abs() < 1e-9);
+    // Fresh start: neither pair has a memory, so the swing gets no bonus (scores 1).
+    let mut s = GaitState::new();
+    hold(&r, &mut s, ALL, 10, CMD, &good);
+    let terms = hold(&r, &mut s, B_DOWN, 5, CMD, &good);
+    assert_eq!(terms.f_sym[0], Some(0.0));
+    assert!((terms.diagonal - 1.0).abs() < 1e-12);
+    // Zero command: the stance reward alone.
+    let terms = hold(&r, &mut s, ALL, 3, [0.0; 3], &good);
+    assert_eq!(terms.gait, 1.0);
+}
+
+#[test]
 fn the_constant_baseline_ignores_f_sym() {
     let cfg = GaitConfig {
         symmetry: Symmetry::Constant,
+        form: RewardForm::Paper,
         ..GaitConfig::default()
     };
     let r = GaitReward::new(cfg).unwrap();

@@ -36,7 +36,8 @@ use crate::tactile_loop::TactileSource;
 #[serde(default, deny_unknown_fields)]
 pub struct SimGo1Config {
     /// The scene: robot, object distribution, skin (its physics step is replaced by `dt_s`).
-    /// Default: the environment's transport task with tactile observations.
+    /// Default: the environment's transport task with tactile observations, on the Go1's own
+    /// actuator limits (the model file's torques, unitree_ros' velocities).
     pub env: EnvConfig,
     /// State period, s. Default 0.002 (the Go1's 500 Hz).
     pub dt_s: f32,
@@ -61,7 +62,16 @@ pub struct SimGo1Config {
 impl Default for SimGo1Config {
     fn default() -> Self {
         Self {
-            env: EnvConfig::default(),
+            env: EnvConfig {
+                // The robot's own actuators (the model file's torques, 23.7 / 23.7 / 35.55 N m,
+                // and unitree_ros' velocity limits), not the authors' training actuator.
+                physics: locotouch_env::world::PhysicsConfig {
+                    torque_limit_nm: None,
+                    velocity_limit_rad_s: [30.1, 30.1, 20.06],
+                    ..locotouch_env::world::PhysicsConfig::default()
+                },
+                ..EnvConfig::default()
+            },
             dt_s: 0.002,
             substeps: 2,
             realtime: true,

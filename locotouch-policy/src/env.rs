@@ -54,6 +54,18 @@ pub trait VecEnv {
     fn step(&mut self, actions: &[f32], out: &mut StepBuffers) -> Result<()>;
     /// Named per-step reward terms averaged since the last call, for logging (optional).
     fn drain_reward_terms(&mut self, _out: &mut Vec<(String, f64)>) {}
+    /// Other named figures since the last call (episode lengths, curriculum level,
+    /// termination causes), logged under their own names (optional).
+    fn drain_metrics(&mut self, _out: &mut Vec<(String, f64)>) {}
+    /// State that a resumed run needs besides the networks (a command curriculum), as JSON;
+    /// stored in checkpoints (optional).
+    fn state_json(&self) -> Option<String> {
+        None
+    }
+    /// Restores what [`VecEnv::state_json`] wrote.
+    fn restore_state_json(&mut self, _json: &str) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// Gymnasium's Pendulum-v1: swing a pendulum up and hold it, torque in [-2, 2] N m.

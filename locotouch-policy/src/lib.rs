@@ -53,7 +53,7 @@ pub use param::{Module, Param};
 pub use ppo::{LrSchedule, Ppo, PpoConfig, Rollout, UpdateStats};
 pub use runner::{
     Algorithm, DaggerTrainer, Iteration, IterationLog, PpoRunner, PpoTrainer, Runner, RunnerConfig,
-    write_csv,
+    read_csv, write_csv,
 };
 pub use student::{Memory, Student, StudentCache, StudentConfig, StudentRuntime};
 pub use tensor::{Par, Threads, gemm};

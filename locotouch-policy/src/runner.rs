@@ -121,10 +121,24 @@ impl<A: Algorithm> Runner<A> {
 
     /// Runs `iterations` more iterations, logging and checkpointing as configured.
     pub fn learn(&mut self, iterations: usize) -> Result<&[IterationLog]> {
+        self.learn_until(iterations, None)
+    }
+
+    /// Runs up to `iterations` more iterations, and none after `deadline` has passed (the
+    /// iteration in progress then is finished); logs and checkpoints as [`Runner::learn`],
+    /// so a time-budgeted run always ends on a saved checkpoint.
+    pub fn learn_until(
+        &mut self,
+        iterations: usize,
+        deadline: Option<Instant>,
+    ) -> Result<&[IterationLog]> {
         let par = self.config.threads.par();
         let start_len = self.history.len();
         let bar = self.progress_bar(iterations);
         for _ in 0..iterations {
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                break;
+            }
             // Streams derived from (seed, iteration): a resumed run draws what the original would have.
             let seed =
                 self.config.seed ^ (self.iteration as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
@@ -240,6 +254,57 @@ impl<A: Algorithm> Runner<A> {
         crate::plot::training_curve(&dir.join("training.png"), &self.history)?;
         Ok(())
     }
+}
+
+/// Reads a log written by [`write_csv`] back (to continue a resumed run's history); NaN
+/// cells are left out of the row's figures.
+pub fn read_csv(path: &Path) -> Result<Vec<IterationLog>> {
+    let text = std::fs::read_to_string(path).map_err(|source| PolicyError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let bad = |reason: String| PolicyError::Checkpoint {
+        path: path.display().to_string(),
+        reason,
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| bad("empty log".into()))?
+        .split(',')
+        .collect();
+    if header.len() < 3 || header[..3] != ["iteration", "total_steps", "steps_per_s"] {
+        return Err(bad("not a training log (header)".into()));
+    }
+    let mut out = Vec::new();
+    for (n, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != header.len() {
+            return Err(bad(format!(
+                "line {}: {} cells for {} columns",
+                n + 2,
+                cells.len(),
+                header.len()
+            )));
+        }
+        let num = |k: usize| -> Result<f64> {
+            cells[k]
+                .parse::<f64>()
+                .map_err(|e| bad(format!("line {}, column {}: {e}", n + 2, header[k])))
+        };
+        out.push(IterationLog {
+            iteration: num(0)? as usize,
+            total_steps: num(1)? as u64,
+            steps_per_s: num(2)?,
+            figures: (3..header.len())
+                .map(|k| Ok((header[k].to_string(), num(k)?)))
+                .collect::<Result<Vec<_>>>()?
+                .into_iter()
+                .filter(|f| !f.1.is_nan())
+                .collect(),
+        });
+    }
+    Ok(out)
 }
 
 /// Writes iteration logs as CSV: iteration, total steps, steps/s, then one column per figure
@@ -523,6 +588,9 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
         let mut terms = Vec::new();
         self.env.drain_reward_terms(&mut terms);
         figures.extend(terms.into_iter().map(|(k, v)| (format!("reward/{k}"), v)));
+        let mut metrics = Vec::new();
+        self.env.drain_metrics(&mut metrics);
+        figures.extend(metrics);
         Ok(Iteration {
             steps: (self.rollout.steps * self.rollout.envs) as u64,
             figures,
@@ -536,6 +604,9 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
         meta.insert("ppo".into(), to_json(&self.ppo.config));
         meta.insert("adam_step".into(), opt.step.to_string());
         meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
+        if let Some(state) = self.env.state_json() {
+            meta.insert("env_state".into(), state);
+        }
         checkpoint::save(
             path,
             &self.ppo.policy,
@@ -545,12 +616,18 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
     }
 
     fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
-        restore(
+        let meta = restore(
             path,
             "actor_critic",
             &mut self.ppo.policy,
             &mut self.ppo.optimizer,
-        )
+        )?;
+        if let Some(state) = meta.get("env_state") {
+            self.env.restore_state_json(state)?;
+        }
+        // The first iteration after a resume starts from fresh episodes.
+        self.started = false;
+        Ok(meta)
     }
 }
 

@@ -16,7 +16,8 @@ use super::diagnose::mean;
 use crate::error::{EnvError, Result};
 use crate::recording::{RecordedFrame, RecordingHeader};
 use crate::world::{
-    ContactReadout, ObjectShape, ObjectSpec, PhysicsConfig, World, rotation_from_wxyz, wxyz,
+    ContactReadout, MaterialCombine, ObjectShape, ObjectSpec, PhysicsConfig, World,
+    rotation_from_wxyz, wxyz,
 };
 use crate::{NUM_JOINTS, default_joint_pos};
 use rand::{Rng, SeedableRng};
@@ -108,10 +109,18 @@ impl DynamicsModel {
         m
     }
 
-    /// The Go1 world under this model.
+    /// The Go1 world under this model: the robot's own actuator limits (the model file's
+    /// torques, 23.7 / 23.7 / 35.55 N m, and unitree_ros' velocities), since the tier models
+    /// a real Go1, not the authors' training actuator; without self-collisions and with
+    /// [`MaterialCombine::MultiplyMax`], as the tier was built and tested (with PhysX's rules
+    /// its foot-compliance fit halves: 4 mm for a hidden 8 mm).
     pub fn world(&self) -> Result<World> {
         let mut w = World::go1(PhysicsConfig {
             actuator_latency_s: self.actuator_latency_s as f32,
+            torque_limit_nm: None,
+            velocity_limit_rad_s: [30.1, 30.1, 20.06],
+            self_collisions: false,
+            materials: MaterialCombine::MultiplyMax,
             ..PhysicsConfig::default()
         })?;
         w.set_foot_material(self.foot_friction as f32, 0.0);

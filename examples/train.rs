@@ -1,0 +1,180 @@
+//! Train a LocoTouch policy with PPO on the simulated transport environment.
+//!
+//! ```text
+//! cargo run --release --example train -- --task teacher --out models/teacher \
+//!     --envs 1024 --iterations 3000 --budget-minutes 120
+//! cargo run --release --example train -- --out models/teacher --resume --budget-minutes 60
+//! ```
+//!
+//! Tasks: `teacher` (object state, no tactile pipeline), `teacher-no-object` (the paper's
+//! ablation: the actor sees proprioception only), `locomotion` (the authors' locomotion
+//! configuration, no object). Networks: `paper` ([512, 256, 128]) or `cpu` ([256, 128, 64]).
+//! The run writes into `--out`: `config.json` (the recipe), `ppo_last.safetensors` (networks,
+//! optimiser and curriculum, saved every `--save-every` iterations and at the end),
+//! `training.csv` (every reward term, episode length, curriculum level, termination causes,
+//! samples per second) and `training.png`. `--budget-minutes` ends the run on a checkpoint
+//! once the budget is spent; `--resume` continues from the directory's checkpoint and log.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use clap::{Parser, ValueEnum};
+use locotouch_env::training::{TaskPreset, TrainEnv, TrainEnvConfig, TrainRecipe};
+use locotouch_policy::{
+    ActorCriticConfig, PpoConfig, Runner, RunnerConfig, Threads, VecEnv, read_csv,
+};
+
+type Error = Box<dyn std::error::Error>;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum NetsArg {
+    /// Actor and critic [512, 256, 128] (the paper's).
+    Paper,
+    /// Actor and critic [256, 128, 64] (cheaper on a CPU).
+    Cpu,
+}
+
+#[derive(Parser, Debug)]
+#[command(about = "Train a LocoTouch policy with PPO")]
+struct Args {
+    /// Task preset: teacher, teacher-no-object or locomotion (ignored with --resume: the
+    /// directory's recipe is used).
+    #[arg(long, default_value = "teacher")]
+    task: TaskPreset,
+    /// Network preset (ignored with --resume).
+    #[arg(long, value_enum, default_value = "cpu")]
+    nets: NetsArg,
+    /// Worlds stepped together (ignored with --resume).
+    #[arg(long, default_value_t = 256)]
+    envs: usize,
+    /// Steps per world per iteration (ignored with --resume).
+    #[arg(long, default_value_t = 24)]
+    steps_per_env: usize,
+    /// Iterations to run (at most; the budget may end the run first).
+    #[arg(long, default_value_t = 20)]
+    iterations: usize,
+    /// Seed of the worlds, the initial weights and the action noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Threads for the physics and the matrix products.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Wall-clock budget, minutes: the run ends on a checkpoint once it is spent.
+    #[arg(long)]
+    budget_minutes: Option<f64>,
+    /// Continue from `--out`'s checkpoint and log.
+    #[arg(long)]
+    resume: bool,
+    /// Save the checkpoint and the log every this many iterations.
+    #[arg(long, default_value_t = 25)]
+    save_every: usize,
+    /// Output directory.
+    #[arg(long, default_value = "runs/teacher")]
+    out: PathBuf,
+}
+
+fn recipe(args: &Args) -> TrainRecipe {
+    let (task, env) = (args.task.name(), args.task.env());
+    let hidden = match args.nets {
+        NetsArg::Paper => vec![512, 256, 128],
+        NetsArg::Cpu => vec![256, 128, 64],
+    };
+    TrainRecipe {
+        task: task.into(),
+        env,
+        train_env: TrainEnvConfig {
+            envs: args.envs,
+            seed: args.seed,
+            random_initial_lengths: true,
+        },
+        // Widths are filled in from the environment below.
+        policy: ActorCriticConfig {
+            actor_hidden: hidden.clone(),
+            critic_hidden: hidden,
+            seed: args.seed,
+            ..ActorCriticConfig::default()
+        },
+        ppo: PpoConfig {
+            steps_per_env: args.steps_per_env,
+            ..PpoConfig::default()
+        },
+    }
+}
+
+fn main() -> Result<(), Error> {
+    let args = Args::parse();
+    let start = Instant::now();
+    let deadline = args
+        .budget_minutes
+        .map(|m| start + Duration::from_secs_f64((m * 60.0).max(0.0)));
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.max(1))
+        .build_global()?;
+    let checkpoint = args.out.join("ppo_last.safetensors");
+    let mut recipe = if args.resume {
+        TrainRecipe::load(&args.out)?
+    } else {
+        recipe(&args)
+    };
+    let env = TrainEnv::new(recipe.env.clone(), recipe.train_env.clone())?;
+    recipe.policy.obs_dim = env.obs_dim();
+    recipe.policy.critic_obs_dim = env.critic_obs_dim();
+    recipe.policy.actions = env.action_dim();
+    if !args.resume {
+        if checkpoint.exists() {
+            return Err(format!(
+                "{} exists: pass --resume to continue it, or choose another --out",
+                checkpoint.display()
+            )
+            .into());
+        }
+        recipe.save(&args.out)?;
+    }
+    let config = RunnerConfig {
+        seed: args.seed,
+        threads: Threads::Count(args.threads),
+        log_dir: Some(args.out.clone()),
+        save_every: 0,
+        episode_window: 200,
+        progress: true,
+    };
+    let mut runner = Runner::ppo(env, recipe.policy.clone(), recipe.ppo.clone(), config)?;
+    if args.resume {
+        runner.resume(&checkpoint)?;
+        let csv = args.out.join("training.csv");
+        if csv.exists() {
+            runner.history = read_csv(&csv)?;
+            runner.history.truncate(runner.iteration);
+        }
+        eprintln!(
+            "resumed {} at iteration {} ({} samples)",
+            args.out.display(),
+            runner.iteration,
+            runner.total_steps
+        );
+    }
+    let mut left = args.iterations;
+    while left > 0 && deadline.is_none_or(|d| Instant::now() < d) {
+        let chunk = left.min(args.save_every.max(1));
+        let done = runner.learn_until(chunk, deadline)?.len();
+        left -= done.min(left);
+        if done < chunk {
+            break;
+        }
+    }
+    let last = runner.history.last();
+    println!(
+        "{}: {} iterations, {} samples, {:.1} min this run; mean episode {:.2} s, curriculum {}/{}",
+        args.out.display(),
+        runner.iteration,
+        runner.total_steps,
+        start.elapsed().as_secs_f64() / 60.0,
+        last.and_then(|l| l.get("episode/length_s"))
+            .unwrap_or(f64::NAN),
+        last.and_then(|l| l.get("curriculum/lin_bins"))
+            .unwrap_or(f64::NAN),
+        last.and_then(|l| l.get("curriculum/ang_bins"))
+            .unwrap_or(f64::NAN),
+    );
+    Ok(())
+}

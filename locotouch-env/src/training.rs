@@ -1,0 +1,532 @@
+//! Training and evaluation on [`BatchEnv`] with locotouch-policy (feature `policy`).
+//!
+//! [`TrainEnv`] is a [`BatchEnv`] as locotouch-policy's [`VecEnv`]: PPO's runner drives it
+//! directly (`Runner::ppo(TrainEnv::new(..)?, ..)`), its observations are written straight
+//! into the trainer's buffers, every reward term, episode length, curriculum level and
+//! termination cause is logged, and the curriculum travels in the checkpoints.
+//!
+//! [`evaluate`] is the paper's success protocol: balancing (B, zero commands) and transport
+//! (T, non-zero commands from the final ranges), success = no termination for 5 s and for
+//! 10 s, in the training environment.
+//!
+//! ```no_run
+//! use locotouch_env::EnvConfig;
+//! use locotouch_env::training::{TrainEnv, TrainEnvConfig};
+//! use locotouch_policy::{ActorCriticConfig, PpoConfig, Runner, RunnerConfig, VecEnv};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let env = TrainEnv::new(EnvConfig::teacher(), TrainEnvConfig { envs: 64, seed: 1, ..Default::default() })?;
+//! let policy = ActorCriticConfig {
+//!     obs_dim: env.obs_dim(),
+//!     critic_obs_dim: env.critic_obs_dim(),
+//!     ..ActorCriticConfig::default()
+//! };
+//! let mut runner = Runner::ppo(env, policy, PpoConfig::default(), RunnerConfig::default())?;
+//! runner.learn(2)?;
+//! # Ok(())
+//! # }
+//! ```
+
+use locotouch_policy::{ActorCritic, PolicyError, StepBuffers, Threads, VecEnv};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::batch::{BatchEnv, EpisodeEnd, StepOut};
+use crate::commands::Curriculum;
+use crate::env::{EnvConfig, NUM_REWARD_TERMS, Termination};
+use crate::error::{EnvError, Result};
+
+/// How the batch is built for training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainEnvConfig {
+    /// Worlds. Default 1024.
+    pub envs: usize,
+    /// Seed of the worlds' random streams. Default 0.
+    pub seed: u64,
+    /// Start each episode of a batch reset at a random step of its length (the authors'
+    /// `init_at_random_ep_len`). Default true.
+    pub random_initial_lengths: bool,
+}
+
+impl Default for TrainEnvConfig {
+    fn default() -> Self {
+        Self {
+            envs: 1024,
+            seed: 0,
+            random_initial_lengths: true,
+        }
+    }
+}
+
+fn policy_err(e: EnvError) -> PolicyError {
+    PolicyError::Env(e.to_string())
+}
+
+/// A [`BatchEnv`] as a [`VecEnv`] for PPO.
+pub struct TrainEnv {
+    batch: BatchEnv,
+    config: TrainEnvConfig,
+    terms: Vec<f32>,
+    tactile: Vec<f32>,
+    term_sums: [f64; NUM_REWARD_TERMS],
+    term_count: u64,
+    ends: Vec<EpisodeEnd>,
+    non_finite_logged: u64,
+}
+
+impl TrainEnv {
+    /// `config.envs` worlds of the task `env`.
+    pub fn new(env: EnvConfig, config: TrainEnvConfig) -> Result<Self> {
+        let batch = BatchEnv::new(env, config.envs, config.seed)?;
+        let n = batch.len();
+        Ok(Self {
+            terms: vec![0.0; n * NUM_REWARD_TERMS],
+            tactile: vec![0.0; n * batch.tactile_dim()],
+            batch,
+            config,
+            term_sums: [0.0; NUM_REWARD_TERMS],
+            term_count: 0,
+            ends: Vec::new(),
+            non_finite_logged: 0,
+        })
+    }
+
+    /// The batch.
+    pub fn batch(&self) -> &BatchEnv {
+        &self.batch
+    }
+
+    /// Mutable access to the batch.
+    pub fn batch_mut(&mut self) -> &mut BatchEnv {
+        &mut self.batch
+    }
+}
+
+impl VecEnv for TrainEnv {
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
+    fn obs_dim(&self) -> usize {
+        self.batch.actor_dim()
+    }
+    fn critic_obs_dim(&self) -> usize {
+        self.batch.critic_dim()
+    }
+    fn action_dim(&self) -> usize {
+        crate::action::NUM_JOINTS
+    }
+    fn reset(&mut self, out: &mut StepBuffers) -> locotouch_policy::Result<()> {
+        self.batch
+            .reset_all(self.config.random_initial_lengths)
+            .map_err(policy_err)?;
+        self.batch
+            .observe_into(&mut out.obs, &mut out.critic_obs, &mut self.tactile)
+            .map_err(policy_err)
+    }
+    fn step(&mut self, actions: &[f32], out: &mut StepBuffers) -> locotouch_policy::Result<()> {
+        self.batch
+            .step_into(
+                actions,
+                StepOut {
+                    actor: &mut out.obs,
+                    critic: &mut out.critic_obs,
+                    tactile: &mut self.tactile,
+                    reward: &mut out.rewards,
+                    terms: &mut self.terms,
+                    terminated: &mut out.terminated,
+                    truncated: &mut out.truncated,
+                },
+            )
+            .map_err(policy_err)?;
+        for row in self.terms.chunks_exact(NUM_REWARD_TERMS) {
+            for (s, v) in self.term_sums.iter_mut().zip(row) {
+                *s += f64::from(*v);
+            }
+        }
+        self.term_count += self.batch.len() as u64;
+        Ok(())
+    }
+    fn drain_reward_terms(&mut self, out: &mut Vec<(String, f64)>) {
+        let names = self.batch.envs()[0].config().rewards.named();
+        let k = self.term_count.max(1) as f64;
+        for (i, (name, _)) in names.iter().enumerate() {
+            out.push(((*name).to_string(), self.term_sums[i] / k));
+        }
+        self.term_sums = [0.0; NUM_REWARD_TERMS];
+        self.term_count = 0;
+    }
+    fn drain_metrics(&mut self, out: &mut Vec<(String, f64)>) {
+        self.ends.clear();
+        self.batch.drain_episode_ends(&mut self.ends);
+        let dt = f64::from(self.batch.envs()[0].policy_dt_s());
+        let k = self.ends.len();
+        let mean = |f: &dyn Fn(&EpisodeEnd) -> f64| {
+            if k == 0 {
+                f64::NAN
+            } else {
+                self.ends.iter().map(f).sum::<f64>() / k as f64
+            }
+        };
+        out.push(("episode/count".into(), k as f64));
+        out.push((
+            "episode/length_s".into(),
+            mean(&|e| f64::from(e.steps) * dt),
+        ));
+        out.push((
+            "episode/timeout_share".into(),
+            mean(&|e| f64::from(u8::from(e.termination.is_none()))),
+        ));
+        for cause in Termination::ALL {
+            out.push((
+                format!("termination/{}", cause.name()),
+                mean(&|e| f64::from(u8::from(e.termination == Some(cause)))),
+            ));
+        }
+        let c = self.batch.curriculum();
+        let r = c.ranges();
+        out.push(("curriculum/lin_bins".into(), f64::from(c.lin_bins)));
+        out.push(("curriculum/ang_bins".into(), f64::from(c.ang_bins)));
+        out.push(("curriculum/vx_max_m_s".into(), f64::from(r[0])));
+        out.push(("curriculum/wz_max_rad_s".into(), f64::from(r[2])));
+        let nf = self.batch.non_finite_resets();
+        out.push((
+            "env/non_finite_resets".into(),
+            (nf - self.non_finite_logged) as f64,
+        ));
+        self.non_finite_logged = nf;
+    }
+    fn state_json(&self) -> Option<String> {
+        serde_json::to_string(self.batch.curriculum()).ok()
+    }
+    fn restore_state_json(&mut self, json: &str) -> locotouch_policy::Result<()> {
+        let mut c: Curriculum = serde_json::from_str(json)
+            .map_err(|e| PolicyError::Env(format!("curriculum state: {e}")))?;
+        // The task's own parameters stay; only the level travels.
+        c.config = self.batch.curriculum().config.clone();
+        self.batch.set_curriculum(c);
+        Ok(())
+    }
+}
+
+/// The evaluation protocol's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Trajectories per task (B and T). Default 8000.
+    pub trajectories: usize,
+    /// Worlds stepped together (each runs `trajectories / worlds` trajectories, rounded up).
+    /// Default 1000.
+    pub worlds: usize,
+    /// Seed of the worlds. Default 12345 (not a training seed).
+    pub seed: u64,
+    /// The success horizons, s. Default [5, 10].
+    pub horizons_s: [f32; 2],
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            trajectories: 8000,
+            worlds: 1000,
+            seed: 12345,
+            horizons_s: [5.0, 10.0],
+        }
+    }
+}
+
+/// One task's outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskOutcome {
+    /// Trajectories run.
+    pub trajectories: usize,
+    /// Successes at each horizon.
+    pub successes: [usize; 2],
+    /// Success rates at each horizon, %.
+    pub success_pct: [f64; 2],
+    /// Failures before the last horizon, by cause (`tilt`, `object_below`, ...).
+    pub failures: Vec<(String, usize)>,
+    /// Mean planar velocity tracking error while commanded, m/s.
+    pub lin_vel_error_m_s: f64,
+    /// Mean yaw-rate tracking error while commanded, rad/s.
+    pub ang_vel_error_rad_s: f64,
+}
+
+/// The paper's success table for one policy: B (zero command) and T (non-zero commands).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuccessTable {
+    /// The protocol.
+    pub config: EvalConfig,
+    /// Balancing, zero commands.
+    pub balance: TaskOutcome,
+    /// Transport, non-zero commands from the final ranges.
+    pub transport: TaskOutcome,
+}
+
+impl SuccessTable {
+    /// `B-5s B-10s T-5s T-10s`, %.
+    pub fn row(&self) -> [f64; 4] {
+        [
+            self.balance.success_pct[0],
+            self.balance.success_pct[1],
+            self.transport.success_pct[0],
+            self.transport.success_pct[1],
+        ]
+    }
+}
+
+/// A deterministic policy as the protocol runs it: `obs` is `[n, actor_dim]`, `actions`
+/// `[n, 12]`.
+pub trait EvalPolicy {
+    /// Writes the actions for `n` observations.
+    fn act(&mut self, obs: &[f32], n: usize, actions: &mut [f32]) -> Result<()>;
+}
+
+/// An actor-critic's mean action.
+pub struct MeanAction<'a> {
+    /// The network.
+    pub net: &'a mut ActorCritic,
+    /// Threads of its matrix products.
+    pub threads: Threads,
+}
+
+impl EvalPolicy for MeanAction<'_> {
+    fn act(&mut self, obs: &[f32], n: usize, actions: &mut [f32]) -> Result<()> {
+        self.net
+            .act_inference(obs, n, actions, self.threads.par())
+            .map_err(|e| EnvError::Model(format!("policy: {e}")))
+    }
+}
+
+/// Runs the paper's protocol on the training environment `env` (its curriculum at its end:
+/// the final ranges, 50 zero-command steps, pushes, noise): B with every command zero, T with
+/// commands drawn uniformly from the final ranges (no standing worlds). A trajectory succeeds
+/// at a horizon when it has not terminated by then.
+pub fn evaluate(
+    env: &EnvConfig,
+    policy: &mut dyn EvalPolicy,
+    eval: &EvalConfig,
+) -> Result<SuccessTable> {
+    if eval.trajectories == 0 || eval.worlds == 0 {
+        return Err(EnvError::InvalidConfig {
+            name: "trajectories / worlds",
+            value: 0.0,
+            reason: "must be >= 1",
+        });
+    }
+    let balance = run_task(env, policy, eval, true)?;
+    let transport = run_task(env, policy, eval, false)?;
+    Ok(SuccessTable {
+        config: eval.clone(),
+        balance,
+        transport,
+    })
+}
+
+fn run_task(
+    env: &EnvConfig,
+    policy: &mut dyn EvalPolicy,
+    eval: &EvalConfig,
+    balance: bool,
+) -> Result<TaskOutcome> {
+    let mut cfg = env.clone();
+    let horizon = eval.horizons_s[1].max(eval.horizons_s[0]);
+    cfg.episode_length_s = horizon;
+    cfg.commands.standing_share = if balance { [1.0, 1.0] } else { [0.0, 0.0] };
+    let worlds = eval.worlds.min(eval.trajectories);
+    let per_world = eval.trajectories.div_ceil(worlds);
+    let seed = eval.seed ^ if balance { 0xB } else { 0x7 };
+    let mut batch = BatchEnv::new(cfg, worlds, seed)?;
+    let mut done = batch.curriculum().clone();
+    done.lin_bins = done.config.bins;
+    done.ang_bins = done.config.bins;
+    batch.set_curriculum(done);
+    batch.reset_all(false)?;
+    let mut out = batch.new_step();
+    batch.observe(&mut out)?;
+    let dt = batch.envs()[0].policy_dt_s();
+    let h_steps = eval.horizons_s.map(|h| (h / dt).round() as u32);
+    let mut actions = vec![0.0f32; worlds * crate::action::NUM_JOINTS];
+    let mut runs = vec![0usize; worlds];
+    let mut steps = vec![0u32; worlds];
+    let mut successes = [0usize; 2];
+    let mut failures: Vec<(String, usize)> = Termination::ALL
+        .iter()
+        .map(|t| (t.name().to_string(), 0))
+        .collect();
+    let (mut lin_err, mut ang_err, mut err_n) = (0.0f64, 0.0f64, 0u64);
+    let mut errors = vec![(0.0f32, 0.0f32, false); worlds];
+    while runs.iter().any(|r| *r < per_world) {
+        policy.act(&out.actor, worlds, &mut actions)?;
+        batch.step(&actions, &mut out)?;
+        batch
+            .envs()
+            .par_iter()
+            .zip(errors.par_iter_mut())
+            .for_each(|(e, err)| *err = e.tracking_errors());
+        for w in 0..worlds {
+            if runs[w] >= per_world {
+                continue;
+            }
+            steps[w] += 1;
+            let (l, a, commanded) = errors[w];
+            if commanded && !(out.terminated[w] || out.truncated[w]) {
+                lin_err += f64::from(l);
+                ang_err += f64::from(a);
+                err_n += 1;
+            }
+            if out.terminated[w] || out.truncated[w] {
+                let survived = if out.terminated[w] {
+                    steps[w].saturating_sub(1)
+                } else {
+                    steps[w]
+                };
+                for (k, h) in h_steps.iter().enumerate() {
+                    if survived >= *h {
+                        successes[k] += 1;
+                    }
+                }
+                if out.terminated[w] {
+                    let cause = batch.envs()[w]
+                        .last_termination()
+                        .unwrap_or(Termination::NonFinite);
+                    if let Some(f) = failures.iter_mut().find(|f| f.0 == cause.name()) {
+                        f.1 += 1;
+                    }
+                }
+                runs[w] += 1;
+                steps[w] = 0;
+            }
+        }
+    }
+    let n = worlds * per_world;
+    failures.retain(|f| f.1 > 0);
+    let k = err_n.max(1) as f64;
+    Ok(TaskOutcome {
+        trajectories: n,
+        successes,
+        success_pct: successes.map(|s| 100.0 * s as f64 / n as f64),
+        failures,
+        lin_vel_error_m_s: lin_err / k,
+        ang_vel_error_rad_s: ang_err / k,
+    })
+}
+
+/// Everything a training run was started with, as `config.json` beside its checkpoints: a
+/// resumed run and an evaluation rebuild the same environment and networks from it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainRecipe {
+    /// A short name of the task preset (`teacher`, `teacher_no_object`, `locomotion`).
+    pub task: String,
+    /// The environment.
+    pub env: EnvConfig,
+    /// The batch.
+    pub train_env: TrainEnvConfig,
+    /// The networks.
+    pub policy: locotouch_policy::ActorCriticConfig,
+    /// The algorithm.
+    pub ppo: locotouch_policy::PpoConfig,
+}
+
+impl TrainRecipe {
+    /// The file name in a model directory.
+    pub const FILE: &'static str = "config.json";
+
+    /// Reads `dir/config.json`.
+    pub fn load(dir: &std::path::Path) -> Result<Self> {
+        let path = dir.join(Self::FILE);
+        let text = std::fs::read_to_string(&path)?;
+        serde_json::from_str(&text).map_err(|e| EnvError::Model(format!("{}: {e}", path.display())))
+    }
+
+    /// Writes `dir/config.json`.
+    pub fn save(&self, dir: &std::path::Path) -> Result<()> {
+        std::fs::create_dir_all(dir)?;
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| EnvError::Model(format!("recipe: {e}")))?;
+        std::fs::write(dir.join(Self::FILE), text)?;
+        Ok(())
+    }
+}
+
+/// Loads a trained actor-critic from `checkpoint`, checking that it has the recipe's shape.
+pub fn load_actor_critic(
+    recipe: &TrainRecipe,
+    checkpoint: &std::path::Path,
+) -> Result<ActorCritic> {
+    let ck = locotouch_policy::checkpoint::read(checkpoint)
+        .map_err(|e| EnvError::Model(format!("{}: {e}", checkpoint.display())))?;
+    let bad = |reason: String| EnvError::Model(format!("{}: {reason}", checkpoint.display()));
+    if ck.metadata.get("kind").map(String::as_str) != Some("actor_critic") {
+        return Err(bad("not an actor-critic checkpoint".into()));
+    }
+    let config: locotouch_policy::ActorCriticConfig = serde_json::from_str(
+        ck.metadata
+            .get("config")
+            .ok_or_else(|| bad("metadata `config` missing".into()))?,
+    )
+    .map_err(|e| bad(format!("config: {e}")))?;
+    if config != recipe.policy {
+        return Err(bad(format!(
+            "the checkpoint's networks ({:?} / {:?}, {} inputs) are not the recipe's ({:?} / {:?}, {} inputs)",
+            config.actor_hidden,
+            config.critic_hidden,
+            config.obs_dim,
+            recipe.policy.actor_hidden,
+            recipe.policy.critic_hidden,
+            recipe.policy.obs_dim
+        )));
+    }
+    let mut net = ActorCritic::new(config).map_err(|e| bad(e.to_string()))?;
+    ck.load_into(&mut net).map_err(|e| bad(e.to_string()))?;
+    Ok(net)
+}
+
+/// The task presets the recipes train and evaluate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskPreset {
+    /// The transport teacher: object state in the actor's input, no tactile pipeline
+    /// ([`EnvConfig::teacher`]).
+    Teacher,
+    /// The paper's ablation: the teacher's task, proprioception only in the actor
+    /// ([`EnvConfig::teacher_without_object_state`]).
+    TeacherNoObject,
+    /// Locomotion only, the authors' locomotion configuration ([`EnvConfig::locomotion_only`]).
+    Locomotion,
+}
+
+impl TaskPreset {
+    /// The short name (`teacher`, `teacher_no_object`, `locomotion`).
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskPreset::Teacher => "teacher",
+            TaskPreset::TeacherNoObject => "teacher_no_object",
+            TaskPreset::Locomotion => "locomotion",
+        }
+    }
+
+    /// The environment.
+    pub fn env(self) -> EnvConfig {
+        match self {
+            TaskPreset::Teacher => EnvConfig::teacher(),
+            TaskPreset::TeacherNoObject => EnvConfig::teacher_without_object_state(),
+            TaskPreset::Locomotion => EnvConfig::locomotion_only(),
+        }
+    }
+}
+
+impl std::str::FromStr for TaskPreset {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s.replace('-', "_").as_str() {
+            "teacher" => Ok(TaskPreset::Teacher),
+            "teacher_no_object" => Ok(TaskPreset::TeacherNoObject),
+            "locomotion" => Ok(TaskPreset::Locomotion),
+            other => Err(format!(
+                "unknown task `{other}`: teacher, teacher-no-object or locomotion"
+            )),
+        }
+    }
+}

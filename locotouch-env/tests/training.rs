@@ -1,0 +1,218 @@
+//! Training on the batch: resets, blow-ups, the PPO adapter and the success protocol.
+
+#![allow(clippy::unwrap_used)]
+
+use locotouch_env::training::{EvalConfig, EvalPolicy, TrainEnv, TrainEnvConfig, evaluate};
+use locotouch_env::{BatchEnv, EnvConfig, Result, Termination};
+use locotouch_policy::{
+    ActorCriticConfig, PpoConfig, Runner, RunnerConfig, StepBuffers, Threads, VecEnv,
+};
+
+fn short(episode_length_s: f32) -> EnvConfig {
+    EnvConfig {
+        episode_length_s,
+        ..EnvConfig::teacher()
+    }
+}
+
+#[test]
+fn a_world_that_goes_non_finite_is_reset_reported_and_counted() {
+    let mut b = BatchEnv::new(short(5.0), 3, 4).unwrap();
+    let mut out = b.new_step();
+    b.step(&[0.0; 36], &mut out).unwrap();
+    // (rapier itself repairs non-finite velocities; a non-finite pose stays.)
+    b.envs_mut()[1]
+        .world_mut()
+        .place_object([f32::NAN, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0], [0.0; 3]);
+    b.step(&[0.0; 36], &mut out).unwrap();
+    assert!(out.terminated[1] && !out.truncated[1]);
+    assert_eq!(out.reward[1], 0.0);
+    assert_eq!(b.non_finite_resets(), 1);
+    assert_eq!(b.envs()[1].last_termination(), Some(Termination::NonFinite));
+    assert!(out.actor.iter().all(|v| v.is_finite()));
+    // The recovered world steps on, from the start of a new episode.
+    b.step(&[0.0; 36], &mut out).unwrap();
+    assert!(b.envs()[1].world().is_finite());
+    assert_eq!(b.envs()[1].episode_stats().steps, 1);
+    let mut ends = Vec::new();
+    b.drain_episode_ends(&mut ends);
+    assert!(
+        ends.iter()
+            .any(|e| e.termination == Some(Termination::NonFinite))
+    );
+}
+
+#[test]
+fn random_initial_lengths_spread_the_episodes_over_their_length() {
+    let mut b = BatchEnv::new(short(20.0), 16, 2).unwrap();
+    b.reset_all(true).unwrap();
+    let steps: Vec<u32> = b.envs().iter().map(|e| e.episode_stats().steps).collect();
+    let max = b.envs()[0].max_episode_steps();
+    assert!(steps.iter().all(|s| *s < max));
+    let mut distinct = steps.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert!(distinct.len() >= 12, "start steps {steps:?}");
+    // Without random lengths every episode starts at 0.
+    b.reset_all(false).unwrap();
+    assert!(b.envs().iter().all(|e| e.episode_stats().steps == 0));
+    // An episode placed near its end times out there.
+    b.envs_mut()[0].set_episode_step(max - 2);
+    let mut out = b.new_step();
+    b.step(&[0.0; 16 * 12], &mut out).unwrap();
+    b.step(&[0.0; 16 * 12], &mut out).unwrap();
+    assert!(out.truncated[0] || out.terminated[0]);
+    assert_eq!(b.envs()[0].episode_stats().steps, 0);
+}
+
+#[test]
+fn ppo_drives_the_batch_and_logs_every_term_cause_and_the_curriculum() {
+    let env = TrainEnv::new(
+        short(1.0),
+        TrainEnvConfig {
+            envs: 4,
+            seed: 3,
+            random_initial_lengths: true,
+        },
+    )
+    .unwrap();
+    let policy = ActorCriticConfig {
+        obs_dim: env.obs_dim(),
+        critic_obs_dim: env.critic_obs_dim(),
+        actor_hidden: vec![16],
+        critic_hidden: vec![16],
+        ..ActorCriticConfig::default()
+    };
+    assert_eq!(env.obs_dim(), 348);
+    let ppo = PpoConfig {
+        steps_per_env: 30,
+        epochs: 1,
+        minibatches: 2,
+        ..PpoConfig::default()
+    };
+    let dir = std::env::temp_dir().join(format!("locotouch-train-{}", std::process::id()));
+    let config = RunnerConfig {
+        log_dir: Some(dir.clone()),
+        save_every: 0,
+        progress: false,
+        threads: Threads::Single,
+        ..RunnerConfig::default()
+    };
+    let mut runner = Runner::ppo(env, policy.clone(), ppo.clone(), config.clone()).unwrap();
+    let logs = runner.learn(2).unwrap().to_vec();
+    let last = logs.last().unwrap();
+    for name in [
+        "reward/gait",
+        "reward/object_dangerous_state",
+        "termination/object_below",
+        "termination/non_finite",
+        "episode/length_s",
+        "curriculum/lin_bins",
+    ] {
+        assert!(last.get(name).is_some(), "{name} not logged");
+    }
+    // 1 s episodes over 60 steps: some time out.
+    assert!(logs.iter().any(|l| l.get("episode/count").unwrap() > 0.0));
+    // The curriculum level travels in the checkpoint.
+    let mut c = runner.algorithm.env.batch().curriculum().clone();
+    c.lin_bins = 5;
+    c.ang_bins = 3;
+    runner.algorithm.env.batch_mut().set_curriculum(c);
+    let path = dir.join("ck.safetensors");
+    runner.save(&path).unwrap();
+    let env2 = TrainEnv::new(
+        short(1.0),
+        TrainEnvConfig {
+            envs: 4,
+            seed: 3,
+            random_initial_lengths: true,
+        },
+    )
+    .unwrap();
+    let mut resumed = Runner::ppo(env2, policy, ppo, config).unwrap();
+    resumed.resume(&path).unwrap();
+    let c2 = resumed.algorithm.env.batch().curriculum();
+    assert_eq!((c2.lin_bins, c2.ang_bins), (5, 3));
+    assert_eq!(resumed.iteration, 2);
+    // The log reads back.
+    let history = locotouch_policy::read_csv(&dir.join("training.csv")).unwrap();
+    assert_eq!(history.len(), 2);
+    assert_eq!(history[1].total_steps, logs[1].total_steps);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_adapter_writes_observations_into_the_trainers_buffers() {
+    let mut env = TrainEnv::new(
+        short(2.0),
+        TrainEnvConfig {
+            envs: 2,
+            seed: 9,
+            random_initial_lengths: false,
+        },
+    )
+    .unwrap();
+    let mut buf = StepBuffers::for_env(&env);
+    env.reset(&mut buf).unwrap();
+    let mut direct = env.batch().new_step();
+    env.batch().observe(&mut direct).unwrap();
+    assert_eq!(buf.obs, direct.actor);
+    assert_eq!(buf.critic_obs, direct.critic);
+    env.step(&[0.0; 24], &mut buf).unwrap();
+    assert!(buf.obs.iter().all(|v| v.is_finite()));
+    assert!(buf.rewards.iter().all(|r| r.is_finite() && *r != 0.0));
+}
+
+/// Holds the default pose (a zero action).
+struct Stand;
+
+impl EvalPolicy for Stand {
+    fn act(&mut self, _obs: &[f32], _n: usize, actions: &mut [f32]) -> Result<()> {
+        actions.fill(0.0);
+        Ok(())
+    }
+}
+
+/// Kicks every joint to its limit.
+struct Flail;
+
+impl EvalPolicy for Flail {
+    fn act(&mut self, _obs: &[f32], _n: usize, actions: &mut [f32]) -> Result<()> {
+        for (i, a) in actions.iter_mut().enumerate() {
+            *a = if (i / 3) % 2 == 0 { 8.0 } else { -8.0 };
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn the_success_protocol_counts_trajectories_at_both_horizons() {
+    let eval = EvalConfig {
+        trajectories: 4,
+        worlds: 2,
+        seed: 1,
+        horizons_s: [0.5, 1.0],
+    };
+    let table = evaluate(&EnvConfig::teacher(), &mut Flail, &eval).unwrap();
+    for t in [&table.balance, &table.transport] {
+        assert_eq!(t.trajectories, 4);
+        assert!(t.successes[1] <= t.successes[0]);
+        let failed: usize = t.failures.iter().map(|f| f.1).sum();
+        assert_eq!(failed + t.successes[1], 4, "{t:?}");
+    }
+    // Flailing drops the cylinder or the robot within a second.
+    assert!(table.row()[3] < 100.0, "{:?}", table.row());
+    let stand = evaluate(&EnvConfig::teacher(), &mut Stand, &eval).unwrap();
+    assert!(stand.balance.success_pct[0] >= table.balance.success_pct[0]);
+    assert!(
+        evaluate(
+            &EnvConfig::teacher(),
+            &mut Stand,
+            &EvalConfig {
+                trajectories: 0,
+                ..eval
+            }
+        )
+        .is_err()
+    );
+}
