@@ -60,7 +60,7 @@ fn main() -> Result<(), Error> {
     let recipe = TrainRecipe::load(&args.model)?;
     let mut net = load_actor_critic(&recipe, &args.model.join(&args.checkpoint))?;
     let (task_name, env) = match args.task {
-        None => (recipe.task.clone(), recipe.env.clone()),
+        None => (recipe.task.name().to_string(), recipe.env.clone()),
         Some(t) => (t.name().to_string(), t.env()),
     };
     let eval = EvalConfig {
@@ -81,7 +81,7 @@ fn main() -> Result<(), Error> {
     println!(
         "policy {} ({}) on {task_name}, {} + {} trajectories, {secs:.0} s",
         args.model.display(),
-        recipe.task,
+        recipe.task.name(),
         b.trajectories,
         t.trajectories
     );

@@ -74,14 +74,13 @@ struct Args {
 }
 
 fn recipe(args: &Args) -> TrainRecipe {
-    let (task, env) = (args.task.name(), args.task.env());
     let hidden = match args.nets {
         NetsArg::Paper => vec![512, 256, 128],
         NetsArg::Cpu => vec![256, 128, 64],
     };
     TrainRecipe {
-        task: task.into(),
-        env,
+        task: args.task,
+        env: args.task.env(),
         train_env: TrainEnvConfig {
             envs: args.envs,
             seed: args.seed,

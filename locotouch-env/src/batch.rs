@@ -13,6 +13,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::iter::Either;
 use rayon::prelude::*;
 
 use crate::action::NUM_JOINTS;
@@ -274,27 +275,32 @@ impl BatchEnv {
         size("terminated buffer", n, out.terminated.len())?;
         size("truncated buffer", n, out.truncated.len())?;
         let curriculum = &self.curriculum;
-        let common = self
-            .envs
+        // Without the tactile group every world gets an empty tactile slice.
+        let tactile = if t > 0 {
+            Either::Left(out.tactile.par_chunks_mut(t))
+        } else {
+            Either::Right((0..n).into_par_iter().map(|_| &mut [][..]))
+        };
+        self.envs
             .par_iter_mut()
             .zip(actions.par_chunks(NUM_JOINTS))
             .zip(out.actor.par_chunks_mut(a))
             .zip(out.critic.par_chunks_mut(c))
+            .zip(tactile)
             .zip(out.terms.par_chunks_mut(NUM_REWARD_TERMS))
             .zip(out.reward.par_iter_mut())
             .zip(out.terminated.par_iter_mut())
             .zip(out.truncated.par_iter_mut())
-            .zip(self.ended.par_iter_mut());
-        if t > 0 {
-            common.zip(out.tactile.par_chunks_mut(t)).try_for_each(
+            .zip(self.ended.par_iter_mut())
+            .try_for_each(
                 |(
-                    ((((((((env, act), actor), critic), terms), reward), term), trunc), ended),
-                    tac,
+                    ((((((((env, act), actor), critic), tactile), terms), reward), term), trunc),
+                    ended,
                 )| {
                     let o = OneOut {
                         actor,
                         critic,
-                        tactile: tac,
+                        tactile,
                         terms,
                         reward,
                         terminated: term,
@@ -304,23 +310,6 @@ impl BatchEnv {
                     step_one(env, act, curriculum, o)
                 },
             )?;
-        } else {
-            common.try_for_each(
-                |((((((((env, act), actor), critic), terms), reward), term), trunc), ended)| {
-                    let o = OneOut {
-                        actor,
-                        critic,
-                        tactile: &mut [],
-                        terms,
-                        reward,
-                        terminated: term,
-                        truncated: trunc,
-                        ended,
-                    };
-                    step_one(env, act, curriculum, o)
-                },
-            )?;
-        }
         for (i, e) in self.ended.iter_mut().enumerate() {
             if let Some(end) = e.take() {
                 if end.termination == Some(Termination::NonFinite) {
@@ -348,30 +337,9 @@ impl BatchEnv {
         if !self.latest.iter().all(Option::is_some) {
             return;
         }
-        let stats: &[EpisodeEnd] = match self.curriculum.config.gate {
-            CurriculumGate::LatestEpisode => &[],
-            CurriculumGate::AllEpisodes => &self.finished,
-        };
-        let (k, steps, lin, ang) = if stats.is_empty() {
-            let l = self.latest.iter().flatten();
-            let k = self.latest.len() as f32;
-            let (s, a, b) = l.fold((0.0, 0.0, 0.0), |acc, e| {
-                (
-                    acc.0 + e.steps as f32,
-                    acc.1 + e.lin_tracking_sum,
-                    acc.2 + e.ang_tracking_sum,
-                )
-            });
-            (k, s, a, b)
-        } else {
-            let (s, a, b) = stats.iter().fold((0.0, 0.0, 0.0), |acc, e| {
-                (
-                    acc.0 + e.steps as f32,
-                    acc.1 + e.lin_tracking_sum,
-                    acc.2 + e.ang_tracking_sum,
-                )
-            });
-            (stats.len() as f32, s, a, b)
+        let (k, steps, lin, ang) = match self.curriculum.config.gate {
+            CurriculumGate::LatestEpisode => sums(self.latest.iter().flatten()),
+            CurriculumGate::AllEpisodes => sums(self.finished.iter()),
         };
         let cfg = self.envs[0].config();
         let stats = CurriculumStats {
@@ -387,6 +355,18 @@ impl BatchEnv {
         self.latest.iter_mut().for_each(|l| *l = None);
         self.finished.clear();
     }
+}
+
+/// Count, and sums of length (steps) and of the two tracking sums, over `ends`.
+fn sums<'a>(ends: impl Iterator<Item = &'a EpisodeEnd>) -> (f32, f32, f32, f32) {
+    ends.fold((0.0, 0.0, 0.0, 0.0), |acc, e| {
+        (
+            acc.0 + 1.0,
+            acc.1 + e.steps as f32,
+            acc.2 + e.lin_tracking_sum,
+            acc.3 + e.ang_tracking_sum,
+        )
+    })
 }
 
 /// One environment's slices of a batched step.

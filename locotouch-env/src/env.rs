@@ -528,6 +528,8 @@ pub struct TransportEnv {
     episode: EpisodeStats,
     last_episode: Option<EpisodeStats>,
     last_termination: Option<Termination>,
+    /// The last step's tracking errors (linear m/s, yaw rad/s, commanded).
+    tracking: (f32, f32, bool),
     next_command_s: f32,
     next_robot_push_s: f32,
     next_object_push_s: f32,
@@ -692,6 +694,7 @@ impl TransportEnv {
             episode: EpisodeStats::default(),
             last_episode: None,
             last_termination: None,
+            tracking: (0.0, 0.0, false),
             next_command_s: 0.0,
             next_robot_push_s: 0.0,
             next_object_push_s: 0.0,
@@ -767,16 +770,11 @@ impl TransportEnv {
         self.last_termination
     }
 
-    /// Velocity tracking errors now: planar `|v_cmd - v|` in the base frame, m/s, and
-    /// `|w_cmd - w_z|`, rad/s, with whether a non-zero command is in force.
+    /// The velocity tracking errors of the last policy step, as its rewards saw them: planar
+    /// `|v_cmd - v|` in the base frame, m/s, `|w_cmd - w_z|`, rad/s, and whether a non-zero
+    /// command was in force.
     pub fn tracking_errors(&self) -> (f32, f32, bool) {
-        let s = self.world.robot_state();
-        let inv = rotation_from_wxyz(s.base_quat_wxyz).inverse();
-        let v = inv * Vector::from(s.base_lin_vel_w);
-        let w = inv * Vector::from(s.base_ang_vel_w);
-        let c = self.effective_command();
-        let lin = ((c[0] - v.x).powi(2) + (c[1] - v.y).powi(2)).sqrt();
-        (lin, (c[2] - w.z).abs(), c.iter().any(|x| *x != 0.0))
+        self.tracking
     }
 
     /// The statistics of the last finished episode.
@@ -1368,11 +1366,12 @@ impl TransportEnv {
             ) && axis_w.z.abs().clamp(0.0, 1.0).asin()
                 > c.terminations.object_roll_rad;
         }
+        let lin_error = ((cmd[0] - v_b.x).powi(2) + (cmd[1] - v_b.y).powi(2)).sqrt();
+        let ang_error = (cmd[2] - w_b.z).abs();
+        self.tracking = (lin_error, ang_error, !zero);
         let task = TaskState {
-            lin_vel_error_xy_m_s: f64::from(
-                ((cmd[0] - v_b.x).powi(2) + (cmd[1] - v_b.y).powi(2)).sqrt(),
-            ),
-            ang_vel_error_z_rad_s: f64::from((cmd[2] - w_b.z).abs()),
+            lin_vel_error_xy_m_s: f64::from(lin_error),
+            ang_vel_error_z_rad_s: f64::from(ang_error),
             object_xy_in_yaw_frame_m: object_xy_yaw,
         };
         let gait = self

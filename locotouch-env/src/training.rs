@@ -28,7 +28,6 @@
 //! ```
 
 use locotouch_policy::{ActorCritic, PolicyError, StepBuffers, Threads, VecEnv};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::{BatchEnv, EpisodeEnd, StepOut};
@@ -355,21 +354,15 @@ fn run_task(
         .map(|t| (t.name().to_string(), 0))
         .collect();
     let (mut lin_err, mut ang_err, mut err_n) = (0.0f64, 0.0f64, 0u64);
-    let mut errors = vec![(0.0f32, 0.0f32, false); worlds];
     while runs.iter().any(|r| *r < per_world) {
         policy.act(&out.actor, worlds, &mut actions)?;
         batch.step(&actions, &mut out)?;
-        batch
-            .envs()
-            .par_iter()
-            .zip(errors.par_iter_mut())
-            .for_each(|(e, err)| *err = e.tracking_errors());
         for w in 0..worlds {
             if runs[w] >= per_world {
                 continue;
             }
             steps[w] += 1;
-            let (l, a, commanded) = errors[w];
+            let (l, a, commanded) = batch.envs()[w].tracking_errors();
             if commanded && !(out.terminated[w] || out.truncated[w]) {
                 lin_err += f64::from(l);
                 ang_err += f64::from(a);
@@ -417,8 +410,8 @@ fn run_task(
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainRecipe {
-    /// A short name of the task preset (`teacher`, `teacher_no_object`, `locomotion`).
-    pub task: String,
+    /// The task preset the run started from.
+    pub task: TaskPreset,
     /// The environment.
     pub env: EnvConfig,
     /// The batch.

@@ -827,6 +827,7 @@ impl World {
             return Err(cfg_err("object friction", "must be finite and >= 0"));
         }
         self.remove_object();
+        let (friction_rule, restitution_rule) = self.config.materials.bodies();
         let rot = rotation_from_wxyz(quat_wxyz);
         let body = self.state.bodies.insert(
             RigidBodyBuilder::dynamic()
@@ -840,8 +841,8 @@ impl World {
                 .mass(spec.mass_kg)
                 .friction(spec.friction)
                 .restitution(spec.restitution)
-                .friction_combine_rule(self.config.materials.bodies().0)
-                .restitution_combine_rule(self.config.materials.bodies().1)
+                .friction_combine_rule(friction_rule)
+                .restitution_combine_rule(restitution_rule)
                 .collision_groups(InteractionGroups::new(
                     GROUP_OBJECT,
                     Group::ALL,
