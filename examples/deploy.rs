@@ -73,7 +73,8 @@ struct Args {
     /// Deployment configuration (JSON of `DeployConfig`; unknown fields are refused).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// The CRC form the robot's firmware expects: `plain` or `encrypted`.
+    /// The CRC form of the LowCmds the robot's firmware expects: `plain` or `encrypted` (states
+    /// are always plain).
     #[arg(long, default_value = "plain")]
     crc: String,
     /// Seed of the simulated scene and of the untrained student.
@@ -165,11 +166,7 @@ fn run(args: Args) -> Result<(), BoxError> {
             .map_err(|e| format!("{}: {e}", p.display()))?,
         None => DeployConfig::default(),
     };
-    config.udp.crc = match args.crc.as_str() {
-        "plain" => CrcMode::Plain,
-        "encrypted" => CrcMode::Encrypted,
-        other => return Err(format!("unknown crc {other:?}: plain or encrypted").into()),
-    };
+    config.udp.crc = args.crc.parse::<CrcMode>()?;
     let sim = args.robot == "sim";
     if sim && args.config.is_none() {
         // The simulated robot shares this machine with the deployment: when the machine stalls

@@ -44,6 +44,11 @@ struct Args {
     /// Network preset (ignored with --resume).
     #[arg(long, value_enum, default_value = "cpu")]
     nets: NetsArg,
+    /// Give the critic the privileged block (base velocity, base height, foot contacts and
+    /// timers; `ObservationSet::critic_privileged`); the actor is unchanged (ignored with
+    /// --resume).
+    #[arg(long)]
+    privileged_critic: bool,
     /// Worlds stepped together (ignored with --resume).
     #[arg(long, default_value_t = 256)]
     envs: usize,
@@ -78,9 +83,11 @@ fn recipe(args: &Args) -> TrainRecipe {
         NetsArg::Paper => vec![512, 256, 128],
         NetsArg::Cpu => vec![256, 128, 64],
     };
+    let mut env = args.task.env();
+    env.observations.critic_privileged = args.privileged_critic;
     TrainRecipe {
         task: args.task,
-        env: args.task.env(),
+        env,
         train_env: TrainEnvConfig {
             envs: args.envs,
             seed: args.seed,

@@ -83,13 +83,25 @@ pub struct ObservationSet {
     pub object_state: bool,
     /// The tactile map (2 x 17 x 13 binary, delayed). Default true.
     pub tactile: bool,
+    /// Appends [`PRIVILEGED_CRITIC_DIM`] noise-free values of the current step that the
+    /// authors' critic does not see to the critic's input (an asymmetric actor-critic; the
+    /// actor, and so the deployed policy, is unchanged): the base linear velocity in the base
+    /// frame (3, m/s, times 2), the base height above its target (1, m), each foot's contact
+    /// (4, 0 or 1) and its current air and contact times (4 + 4, s, clipped to 1 s), in leg
+    /// order. The tracking and gait rewards depend on exactly these, which the authors' critic
+    /// must infer from the joint history. Default false (the authors' symmetric critic).
+    pub critic_privileged: bool,
 }
+
+/// Width of the privileged block that [`ObservationSet::critic_privileged`] appends.
+pub const PRIVILEGED_CRITIC_DIM: usize = 16;
 
 impl Default for ObservationSet {
     fn default() -> Self {
         Self {
             object_state: true,
             tactile: true,
+            critic_privileged: false,
         }
     }
 }
@@ -354,6 +366,7 @@ impl EnvConfig {
             observations: ObservationSet {
                 object_state: true,
                 tactile: false,
+                critic_privileged: false,
             },
             ..Self::default()
         }
@@ -366,6 +379,7 @@ impl EnvConfig {
             observations: ObservationSet {
                 object_state: false,
                 tactile: false,
+                critic_privileged: false,
             },
             ..Self::default()
         }
@@ -401,6 +415,7 @@ impl EnvConfig {
             observations: ObservationSet {
                 object_state: false,
                 tactile: false,
+                critic_privileged: false,
             },
             rewards: RewardWeights::locomotion_only(),
             gait,
@@ -1112,12 +1127,22 @@ impl TransportEnv {
         }
     }
 
-    /// Width of the critic's input (always with the object state in transport).
+    /// Width of the critic's input (always with the object state in transport; plus
+    /// [`PRIVILEGED_CRITIC_DIM`] with [`ObservationSet::critic_privileged`]).
     pub fn critic_dim(&self) -> usize {
-        if self.config.task == Task::Transport {
+        let base = if self.config.task == Task::Transport {
             self.obs.teacher_dim()
         } else {
             self.obs.proprio_dim()
+        };
+        base + self.privileged_dim()
+    }
+
+    fn privileged_dim(&self) -> usize {
+        if self.config.observations.critic_privileged {
+            PRIVILEGED_CRITIC_DIM
+        } else {
+            0
         }
     }
 
@@ -1139,12 +1164,42 @@ impl TransportEnv {
         }
     }
 
-    /// Writes the noise-free critic input.
+    /// Writes the noise-free critic input (`critic_dim` values).
     pub fn write_critic(&self, out: &mut [f32]) -> Result<()> {
+        let extra = self.privileged_dim();
+        crate::error::check_size("critic observation", self.critic_dim(), out.len())?;
+        let (base, privileged) = out.split_at_mut(out.len() - extra);
         if self.config.task == Task::Transport {
-            self.obs.write_critic(out)
+            self.obs.write_critic(base)?;
         } else {
-            self.obs.write_critic_proprio(out)
+            self.obs.write_critic_proprio(base)?;
+        }
+        if extra > 0 {
+            self.write_privileged(privileged);
+        }
+        Ok(())
+    }
+
+    /// The privileged block of [`ObservationSet::critic_privileged`].
+    fn write_privileged(&self, out: &mut [f32]) {
+        let s = self.world.robot_state();
+        let v_b = rotation_from_wxyz(s.base_quat_wxyz).inverse() * Vector::from(s.base_lin_vel_w);
+        let timers = self.gait.timers();
+        let (contact, air_s, contact_s) = (timers.in_contact(), timers.air_s(), timers.contact_s());
+        let mut k = 0;
+        let mut put = |v: f32| {
+            out[k] = v;
+            k += 1;
+        };
+        for v in [v_b.x, v_b.y, v_b.z] {
+            put(2.0 * v);
+        }
+        put(s.base_pos_w[2] - self.config.base_height_target_m);
+        for c in contact {
+            put(if c { 1.0 } else { 0.0 });
+        }
+        for t in air_s.into_iter().chain(contact_s) {
+            put(t.clamp(0.0, 1.0) as f32);
         }
     }
 

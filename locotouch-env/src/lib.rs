@@ -67,8 +67,8 @@ pub use action::{ActionMap, Joint, NUM_JOINTS, default_joint_pos, joint_index, s
 pub use batch::{BatchEnv, BatchStep, EpisodeEnd, StepOut};
 #[cfg(feature = "sim")]
 pub use env::{
-    EnvConfig, ObjectDistribution, ObjectKind, SensorDefects, SkinContact, StepInfo, Task,
-    Termination, TransportEnv,
+    EnvConfig, ObjectDistribution, ObjectKind, ObservationSet, PRIVILEGED_CRITIC_DIM,
+    SensorDefects, SkinContact, StepInfo, Task, Termination, TransportEnv,
 };
 pub use error::{EnvError, Result};
 pub use observation::{

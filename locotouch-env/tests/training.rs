@@ -216,3 +216,50 @@ fn the_success_protocol_counts_trajectories_at_both_horizons() {
         .is_err()
     );
 }
+
+#[test]
+fn the_privileged_critic_sees_the_base_velocity_and_the_foot_timers_and_the_actor_does_not_change()
+{
+    use locotouch_env::{PRIVILEGED_CRITIC_DIM, TransportEnv};
+    let plain_cfg = short(5.0);
+    let mut cfg = plain_cfg.clone();
+    cfg.observations.critic_privileged = true;
+    let (mut plain, mut env) = (
+        TransportEnv::new(plain_cfg, 9).unwrap(),
+        TransportEnv::new(cfg, 9).unwrap(),
+    );
+    plain.reset(None).unwrap();
+    env.reset(None).unwrap();
+    assert_eq!(env.critic_dim(), plain.critic_dim() + PRIVILEGED_CRITIC_DIM);
+    assert_eq!(env.actor_dim(), plain.actor_dim());
+    for _ in 0..40 {
+        plain.step(&[0.0; 12]).unwrap();
+        env.step(&[0.0; 12]).unwrap();
+    }
+    let (mut a, mut b) = (vec![0.0; plain.actor_dim()], vec![0.0; env.actor_dim()]);
+    plain.write_actor(&mut a).unwrap();
+    env.write_actor(&mut b).unwrap();
+    assert_eq!(a, b, "the actor's input is the same with and without the block");
+    let (mut c0, mut c) = (vec![0.0; plain.critic_dim()], vec![0.0; env.critic_dim()]);
+    plain.write_critic(&mut c0).unwrap();
+    env.write_critic(&mut c).unwrap();
+    assert_eq!(&c[..c0.len()], &c0[..]);
+    let p = &c[c0.len()..];
+    // Base velocity (x 2) in the base frame and the height above its 0.27 m target.
+    let s = env.world().robot_state();
+    let speed = (s.base_lin_vel_w.iter().map(|v| v * v).sum::<f32>()).sqrt();
+    let block = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() / 2.0;
+    assert!((block - speed).abs() < 1e-4, "{block} vs {speed}");
+    assert!((p[3] - (s.base_pos_w[2] - 0.27)).abs() < 1e-5);
+    // Standing still after 0.8 s: every foot down, no air time, contact time running.
+    let timers = env.gait_state().timers();
+    for f in 0..4 {
+        assert_eq!(p[4 + f], if timers.in_contact()[f] { 1.0 } else { 0.0 });
+        assert!((p[8 + f] as f64 - timers.air_s()[f].min(1.0)).abs() < 1e-6);
+        assert!((p[12 + f] as f64 - timers.contact_s()[f].min(1.0)).abs() < 1e-6);
+    }
+    assert!(p[4..8].iter().all(|&c| c == 1.0), "{p:?}");
+    assert!(p[12..16].iter().all(|&t| t > 0.1), "{p:?}");
+    // A wrong buffer is an error, not a panic.
+    assert!(env.write_critic(&mut c0).is_err());
+}

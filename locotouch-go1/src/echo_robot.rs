@@ -60,7 +60,7 @@ impl EchoRobot {
                         ..MotorState::default()
                     };
                 }
-                let _ = socket.send_to(&state.encode(crc), from);
+                let _ = socket.send_to(&state.encode(), from);
             }
         });
         Ok(Self {

@@ -98,7 +98,7 @@ pub use policy_loop::{
 pub use protocol::{
     CrcMode, HEAD, Imu, LOW_CMD_LEN, LOW_LEVEL, LOW_STATE_LEN, LowCmd, LowState, MODE_DAMPING,
     MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
-    from_wire_order, rotate_into_body, to_wire_order,
+    from_wire_order, position_loop_off, rotate_into_body, to_wire_order, velocity_loop_off,
 };
 pub use record::{FOOT_CONTACT_RAW, RunRecorder, StepRecord, recorded_frame};
 pub use runtime::{

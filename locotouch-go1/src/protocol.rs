@@ -78,16 +78,62 @@ pub enum ProtocolError {
     },
 }
 
-/// How the CRC is written and checked.
+/// The form of the **LowCmd's** CRC, as the SDK has the two directions.
+///
+/// Unitree's SDK writes the plain CRC on a LowCmd and sends the "encrypted" form only when the
+/// program asks for it (`UDP::SetSend("[encryptCRC]")`); free-dog-sdk sends the encrypted form
+/// by default. On receive, the SDK checks low-level states (level byte 0xFF) with the plain CRC
+/// only. So a `CrcMode` applies to the command direction alone: [`LowCmd::encode`] and
+/// [`LowCmd::decode`] take it, and a [`LowState`] always carries the plain CRC
+/// ([`LowState::encode`], [`LowState::decode`]) whichever form the commands use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CrcMode {
-    /// The official SDK's plain CRC.
+    /// The official SDK's plain CRC on the LowCmd (its default).
     #[default]
     Plain,
-    /// free-dog-sdk's form: `(crc ^ 0xEDCAB9DE)` rotated right by 8.
+    /// The SDK's `[encryptCRC]` form on the LowCmd (free-dog-sdk's default):
+    /// `(crc ^ 0xEDCAB9DE)` rotated right by 8. States stay plain.
     Encrypted,
 }
+
+impl CrcMode {
+    /// The name used on command lines and in configs (`plain`, `encrypted`).
+    pub fn name(self) -> &'static str {
+        match self {
+            CrcMode::Plain => "plain",
+            CrcMode::Encrypted => "encrypted",
+        }
+    }
+}
+
+impl std::str::FromStr for CrcMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "plain" => Ok(CrcMode::Plain),
+            "encrypted" => Ok(CrcMode::Encrypted),
+            other => Err(format!("unknown CRC form {other:?}: plain or encrypted")),
+        }
+    }
+}
+
+/// Whether a command's `q` switches the position loop off: the SDK's `PosStopF` (2.146e9),
+/// or any magnitude of at least 1e9 rad (the SDK's Python examples send 1e9; no joint angle is
+/// near either). The motor then applies no `kp` term.
+pub fn position_loop_off(q: f32) -> bool {
+    !q.is_finite() || q.abs() >= POS_STOP_THRESHOLD
+}
+
+/// Whether a command's `dq` switches the velocity loop off: the SDK's `VelStopF` (16000 rad/s)
+/// or more (no Go1 joint turns faster than about 30 rad/s). The motor then applies no `kd`
+/// term.
+pub fn velocity_loop_off(dq: f32) -> bool {
+    !dq.is_finite() || dq.abs() >= VEL_STOP_F
+}
+
+const POS_STOP_THRESHOLD: f32 = 1.0e9;
 
 /// CRC-32 of the SDK: polynomial 0x04C11DB7, init 0xFFFFFFFF, over little-endian u32 words,
 /// each processed MSB first, no reflection, no final XOR (the STM32 hardware CRC).
@@ -389,9 +435,16 @@ pub struct LowState {
 }
 
 impl LowState {
-    /// Decodes 807 bytes. Never panics: a wrong length, header or CRC is an error.
-    pub fn decode(bytes: &[u8], crc: CrcMode) -> Result<Self, ProtocolError> {
-        check_packet(bytes, LOW_STATE_LEN, STATE_CRC_OFFSET, STATE_CRC_WORDS, crc)?;
+    /// Decodes 807 bytes, checking the plain CRC as the SDK does for low-level states (see
+    /// [`CrcMode`]). Never panics: a wrong length, header or CRC is an error.
+    pub fn decode(bytes: &[u8]) -> Result<Self, ProtocolError> {
+        check_packet(
+            bytes,
+            LOW_STATE_LEN,
+            STATE_CRC_OFFSET,
+            STATE_CRC_WORDS,
+            CrcMode::Plain,
+        )?;
         let v3 = |o: usize| [f32_at(bytes, o), f32_at(bytes, o + 4), f32_at(bytes, o + 8)];
         let imu = Imu {
             quaternion: [
@@ -435,8 +488,8 @@ impl LowState {
         })
     }
 
-    /// Encodes 807 bytes (the simulated robot's side).
-    pub fn encode(&self, crc: CrcMode) -> [u8; LOW_STATE_LEN] {
+    /// Encodes 807 bytes with the plain CRC (the simulated robot's side; see [`CrcMode`]).
+    pub fn encode(&self) -> [u8; LOW_STATE_LEN] {
         let mut b = [0u8; LOW_STATE_LEN];
         b[0..2].copy_from_slice(&HEAD);
         b[2] = LOW_LEVEL;
@@ -473,7 +526,7 @@ impl LowState {
         b[755..759].copy_from_slice(&self.tick.to_le_bytes());
         let n = self.wireless_remote.len().min(40);
         b[759..759 + n].copy_from_slice(&self.wireless_remote[..n]);
-        let c = crc_for(crc, crc32_words(&b, STATE_CRC_WORDS));
+        let c = crc32_words(&b, STATE_CRC_WORDS);
         b[STATE_CRC_OFFSET..STATE_CRC_OFFSET + 4].copy_from_slice(&c.to_le_bytes());
         b
     }

@@ -5,10 +5,17 @@
 //!
 //! Each step (500 Hz, in real time by default) takes the newest valid LowCmd, runs each motor's
 //! servo law (`tau + kp (q - q_meas) + kd (dq - dq_meas)`; a `q` or `dq` at the SDK's stop
-//! values switches that term off; mode 0x00 is a passive damper), steps the world, and answers
-//! with a LowState: joints in wire order, the IMU (orientation, base-frame gyroscope,
-//! accelerometer, roll-pitch-yaw), foot forces and a millisecond tick. The skin's binary map
-//! is offered as a tactile stream ([`SimGo1::tactile_source`]), which can be unplugged.
+//! values switches that term off, see [`position_loop_off`]; mode 0x00 is a passive damper),
+//! steps the world, and answers the client that sent the command with a LowState: joints in
+//! wire order, the IMU (orientation, base-frame gyroscope, accelerometer, roll-pitch-yaw), foot
+//! forces and a millisecond tick of the simulated time, strictly increasing from state to state.
+//! Commands carry the CRC form of [`SimGo1Config::crc`]; states always carry the plain CRC, as
+//! the SDK expects (see [`CrcMode`]). The skin's binary map is offered as a tactile stream
+//! ([`SimGo1::tactile_source`]), which can be unplugged.
+//!
+//! [`SimGo1::start_at`] binds any address, such as the robot's own `192.168.123.10:8007` or
+//! `127.0.0.1:8007`: an SDK program drives it with only its IP and port changed (the
+//! `sim_go1` binary of the examples crate runs it alone).
 
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -18,15 +25,15 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use locotouch_env::recording::RecordingHeader;
+use locotouch_env::recording::{RecordedFrame, RecordingHeader};
 use locotouch_env::world::MotorCommand;
 use locotouch_env::{EnvConfig, NUM_JOINTS, TransportEnv};
 use locotouch_tactile::TaxelMap;
 
 use crate::error::RuntimeError;
 use crate::protocol::{
-    CrcMode, LOW_CMD_LEN, LowCmd, LowState, MODE_SERVO, MotorState, POS_STOP_F, VEL_STOP_F,
-    from_wire_order, rotate_into_body, to_wire_order,
+    CrcMode, LowCmd, LowState, MODE_SERVO, MotorState, ProtocolError, from_wire_order,
+    position_loop_off, rotate_into_body, to_wire_order, velocity_loop_off,
 };
 use crate::runtime::{Latest, Read, wait_for};
 use crate::tactile_loop::TactileSource;
@@ -39,7 +46,8 @@ pub struct SimGo1Config {
     /// Default: the environment's transport task with tactile observations, on the Go1's own
     /// actuator limits (the model file's torques, unitree_ros' velocities).
     pub env: EnvConfig,
-    /// State period, s. Default 0.002 (the Go1's 500 Hz).
+    /// State period, s (at least 0.001: the tick counts milliseconds). Default 0.002 (the
+    /// Go1's 500 Hz).
     pub dt_s: f32,
     /// Physics steps per state period, each running the motors' servo law again (the motors'
     /// own loop is far faster than 500 Hz). Default 2: explicit damping at Kd 2 (the stand-up
@@ -48,7 +56,8 @@ pub struct SimGo1Config {
     pub substeps: usize,
     /// Run in real time (false: as fast as possible, for tests that do not time). Default true.
     pub realtime: bool,
-    /// CRC form on the wire. Default plain.
+    /// CRC form the LowCmds must carry (states always carry the plain CRC, as the SDK
+    /// expects). Default plain.
     pub crc: CrcMode,
     /// Damping of a motor in mode 0x00, N m s / rad (assumed; the Go1's is not published).
     /// Default 1.
@@ -107,10 +116,19 @@ pub struct SimReport {
     pub steps: u64,
     /// Valid commands received.
     pub commands: u64,
-    /// Datagrams rejected (length, header, CRC).
+    /// Datagrams rejected, all causes (`rejected_length + rejected_header + rejected_crc`).
     pub rejected: u64,
+    /// Datagrams of another length than a LowCmd's 614 bytes.
+    pub rejected_length: u64,
+    /// LowCmd-sized datagrams without the `FE EF FF` header (the SDK's all-zero datagrams
+    /// before its first command are these).
+    pub rejected_header: u64,
+    /// LowCmds whose CRC is not in the configured form.
+    pub rejected_crc: u64,
     /// States sent.
     pub states: u64,
+    /// Tick of the last state sent, ms of simulated time.
+    pub last_tick: u32,
     /// Steps that started more than one period late (real-time mode).
     pub overruns: u64,
     /// Whether the simulation stopped on an error.
@@ -123,6 +141,8 @@ struct Shared {
     sensor_connected: AtomicBool,
     place_object: AtomicBool,
     commands: AtomicU64,
+    counts: Latest<SimReport>,
+    want_frames: AtomicBool,
 }
 
 /// A running simulated Go1.
@@ -136,6 +156,7 @@ pub struct SimGo1 {
     shape: (usize, usize),
     mocap: Latest<[f64; 7]>,
     header: Option<RecordingHeader>,
+    frames: Latest<RecordedFrame>,
 }
 
 impl std::fmt::Debug for SimGo1 {
@@ -152,22 +173,18 @@ fn motor_command(m: &crate::protocol::MotorCmd, damping_kd: f32) -> MotorCommand
             ..MotorCommand::default()
         };
     }
-    let (mut c, q_on, dq_on) = (
-        MotorCommand {
-            q_rad: m.q,
-            dq_rad_s: m.dq,
-            kp: m.kp,
-            kd: m.kd,
-            tau_ff_nm: m.tau,
-        },
-        m.q.abs() < POS_STOP_F / 2.0,
-        m.dq.abs() < VEL_STOP_F / 2.0,
-    );
-    if !q_on {
+    let mut c = MotorCommand {
+        q_rad: m.q,
+        dq_rad_s: m.dq,
+        kp: m.kp,
+        kd: m.kd,
+        tau_ff_nm: m.tau,
+    };
+    if position_loop_off(m.q) {
         c.q_rad = 0.0;
         c.kp = 0.0;
     }
-    if !dq_on {
+    if velocity_loop_off(m.dq) {
         c.dq_rad_s = 0.0;
         c.kd = 0.0;
     }
@@ -177,10 +194,26 @@ fn motor_command(m: &crate::protocol::MotorCmd, damping_kd: f32) -> MotorCommand
 impl SimGo1 {
     /// Builds the scene, binds 127.0.0.1 on a free port and starts stepping.
     pub fn start(config: SimGo1Config) -> Result<Self, RuntimeError> {
+        Self::start_at(config, SocketAddr::from(([127, 0, 0, 1], 0)))
+    }
+
+    /// Builds the scene, binds `addr` (port 0: a free one; see [`SimGo1::addr`]) and starts
+    /// stepping. States go to whichever client sent the newest valid command.
+    pub fn start_at(config: SimGo1Config, addr: SocketAddr) -> Result<Self, RuntimeError> {
         if !(config.dt_s > 0.0 && config.dt_s.is_finite()) || config.substeps == 0 {
             return Err(RuntimeError::config(
                 "sim dt_s / substeps",
                 format!("{} s / {} must be positive", config.dt_s, config.substeps),
+            ));
+        }
+        if config.dt_s < 0.001 {
+            return Err(RuntimeError::config(
+                "sim dt_s",
+                format!(
+                    "{} s: the state period must be at least 1 ms, the tick's unit, for ticks \
+                     to increase from state to state",
+                    config.dt_s
+                ),
             ));
         }
         let mut env_cfg = config.env.clone();
@@ -190,7 +223,7 @@ impl SimGo1 {
         env.reset(None)?;
         let shape = (env.tactile_map().rows(), env.tactile_map().cols());
         let header = env.recording_header();
-        let socket = UdpSocket::bind("127.0.0.1:0")
+        let socket = UdpSocket::bind(addr)
             .map_err(|e| RuntimeError::io("binding the simulated robot", e))?;
         socket
             .set_nonblocking(true)
@@ -204,27 +237,29 @@ impl SimGo1 {
             sensor_connected: AtomicBool::new(true),
             place_object: AtomicBool::new(false),
             commands: AtomicU64::new(0),
+            counts: Latest::new(),
+            want_frames: AtomicBool::new(false),
         });
         let tactile = Latest::new();
         let status = Latest::new();
         let mocap = Latest::new();
         let error = Arc::new(std::sync::Mutex::new(None));
         let (sh, err) = (Arc::clone(&shared), Arc::clone(&error));
+        let frames = Latest::new();
         let out = Outputs {
             tactile: tactile.clone(),
             status: status.clone(),
             mocap: mocap.clone(),
+            frames: frames.clone(),
         };
         let thread = std::thread::spawn(move || {
-            let r = run(env, socket, &config, &sh, &out);
-            match r {
-                Ok(report) => report,
-                Err((report, e)) => {
-                    *err.lock()
-                        .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(e.to_string());
-                    report
-                }
+            let mut report = SimReport::default();
+            if let Err(e) = run(env, socket, &config, &sh, &out, &mut report) {
+                report.failed = true;
+                *err.lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(e.to_string());
             }
+            report
         });
         Ok(Self {
             addr,
@@ -236,6 +271,7 @@ impl SimGo1 {
             shape,
             mocap,
             header,
+            frames,
         })
     }
 
@@ -267,6 +303,15 @@ impl SimGo1 {
         self.shared.commands.load(Ordering::Relaxed)
     }
 
+    /// The counts so far (published every step; the final ones come from [`SimGo1::stop`]).
+    pub fn counts(&self) -> SimReport {
+        self.shared
+            .counts
+            .read()
+            .map(|(r, _, _)| r)
+            .unwrap_or_default()
+    }
+
     /// The newest status (`None` before the first step).
     pub fn status(&self) -> Option<SimStatus> {
         self.status.read().map(|(s, _, _)| s)
@@ -276,6 +321,18 @@ impl SimGo1 {
     /// what a motion-capture system gives on the real robot.
     pub fn mocap(&self) -> Latest<[f64; 7]> {
         self.mocap.clone()
+    }
+
+    /// The simulated robot's full state as a frame of the recording format, published every
+    /// step from the first call on: time since the start (s), the object's pose in the base
+    /// frame, the skin's map, joints, the commanded joint targets (absent while a motor's
+    /// position loop is off or it is not in servo mode), base rates, gravity, the base's
+    /// velocity and foot contacts; no velocity command. Sample it at the rate of a recording
+    /// and write it with [`locotouch_env::recording::RecordingWriter`] under
+    /// [`SimGo1::recording_header`].
+    pub fn frames(&self) -> Latest<RecordedFrame> {
+        self.shared.want_frames.store(true, Ordering::Relaxed);
+        self.frames.clone()
     }
 
     /// The header for a recording of this scene's object at `rate_hz` (`None` without one).
@@ -329,6 +386,7 @@ struct Outputs {
     tactile: Latest<TaxelMap>,
     status: Latest<SimStatus>,
     mocap: Latest<[f64; 7]>,
+    frames: Latest<RecordedFrame>,
 }
 
 fn run(
@@ -337,8 +395,8 @@ fn run(
     config: &SimGo1Config,
     shared: &Shared,
     out: &Outputs,
-) -> Result<SimReport, (SimReport, RuntimeError)> {
-    let mut report = SimReport::default();
+    report: &mut SimReport,
+) -> Result<(), RuntimeError> {
     let period = Duration::from_secs_f64(f64::from(config.dt_s));
     let started = Instant::now();
     let mut next = started + period;
@@ -348,6 +406,9 @@ fn run(
     let mut last_vel_w = env.world().robot_state().base_lin_vel_w;
     let sim_t0 = env.world().time_s();
     let tactile_period = 1.0 / 40.0;
+    // The state period in whole microseconds (the tick's unit is 1 ms; at least 1 us).
+    let period_us = ((f64::from(config.dt_s) * 1e6).round() as u64).max(1);
+    let mut sim_us: u64 = 0;
     let mut next_tactile = 0.0;
     while !shared.stop.load(Ordering::Relaxed) {
         if config.realtime {
@@ -359,18 +420,22 @@ fn run(
         // Newest valid command.
         loop {
             match socket.recv_from(&mut buf) {
-                Ok((n, from)) => {
-                    if n == LOW_CMD_LEN
-                        && let Ok(c) = LowCmd::decode(&buf[..n], config.crc)
-                    {
+                Ok((n, from)) => match LowCmd::decode(&buf[..n], config.crc) {
+                    Ok(c) => {
                         cmd = Some(c);
                         peer = Some(from);
                         report.commands += 1;
                         shared.commands.fetch_add(1, Ordering::Relaxed);
-                    } else {
-                        report.rejected += 1;
                     }
-                }
+                    Err(e) => {
+                        report.rejected += 1;
+                        match e {
+                            ProtocolError::Length { .. } => report.rejected_length += 1,
+                            ProtocolError::Header { .. } => report.rejected_header += 1,
+                            _ => report.rejected_crc += 1,
+                        }
+                    }
+                },
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
                 // ICMP "port unreachable" from a client that went away: keep going.
@@ -413,14 +478,10 @@ fn run(
         if shared.place_object.swap(false, Ordering::Relaxed)
             && let Err(e) = env.place_object_on_back()
         {
-            report.failed = true;
-            return Err((report, e.into()));
+            return Err(e.into());
         }
         for _ in 0..steps {
-            if let Err(e) = env.step_motors(&motors) {
-                report.failed = true;
-                return Err((report, e.into()));
-            }
+            env.step_motors(&motors)?;
             report.steps += 1;
         }
         let s = env.world().robot_state();
@@ -445,15 +506,13 @@ fn run(
             to_wire_order(&s.dq),
             to_wire_order(&s.tau),
         );
-        // The controller's tick is a millisecond clock (wall time in real time, simulated
-        // time otherwise), not a step count.
-        let clock_s = if config.realtime {
-            started.elapsed().as_secs_f64()
-        } else {
-            time_s
-        };
+        // The controller's tick: milliseconds of simulated time, counted in whole periods so
+        // that it grows by at least one period (2 ms) from one state to the next, whatever the
+        // wall clock does (a rounded wall clock repeats ticks on a loaded machine).
+        sim_us += period_us * periods as u64;
+        let tick = (sim_us / 1000) as u32;
         let mut state = LowState {
-            tick: (clock_s * 1000.0).round() as u32,
+            tick,
             ..LowState::default()
         };
         state.imu.quaternion = quat;
@@ -477,10 +536,12 @@ fn run(
         });
         if let Some(to) = peer
             && !shared.mute.load(Ordering::Relaxed)
-            && socket.send_to(&state.encode(config.crc), to).is_ok()
+            && socket.send_to(&state.encode(), to).is_ok()
         {
             report.states += 1;
+            report.last_tick = tick;
         }
+        shared.counts.publish(*report);
         if time_s >= next_tactile {
             next_tactile += tactile_period;
             if shared.sensor_connected.load(Ordering::Relaxed) {
@@ -490,6 +551,19 @@ fn run(
         if let Some(iso) = env.object_in_base() {
             let (t, q) = (iso.translation.vector, iso.rotation.quaternion());
             out.mocap.publish([t.x, t.y, t.z, q.w, q.i, q.j, q.k]);
+        }
+        if shared.want_frames.load(Ordering::Relaxed) {
+            let servo = cmd.as_ref().is_some_and(|c| {
+                c.motors
+                    .iter()
+                    .all(|m| m.mode == MODE_SERVO && !position_loop_off(m.q))
+            });
+            out.frames.publish(RecordedFrame {
+                t_s: time_s - sim_t0,
+                q_target: servo.then(|| q.map(f64::from)),
+                cmd: None,
+                ..env.recorded_frame()
+            });
         }
         let object = env.world().object_state();
         out.status.publish(SimStatus {
@@ -503,7 +577,7 @@ fn run(
             last_mode: cmd.as_ref().map_or(0, |c| c.motors[0].mode),
         });
     }
-    Ok(report)
+    Ok(())
 }
 
 /// The simulated skin as a [`TactileSource`]: each new map the simulator publishes (40 Hz of

@@ -144,7 +144,7 @@ impl UdpLink {
                     if from != self.config.robot {
                         self.stats.foreign += 1;
                     } else if n == LOW_STATE_LEN {
-                        match LowState::decode(&self.buf[..n], self.config.crc) {
+                        match LowState::decode(&self.buf[..n]) {
                             Ok(s) if self.accept_tick(s.tick) => {
                                 self.stats.received += 1;
                                 return Ok(Some(s));

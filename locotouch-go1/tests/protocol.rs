@@ -4,7 +4,7 @@
 
 use locotouch_go1::{
     CrcMode, LOW_CMD_LEN, LOW_STATE_LEN, LowCmd, LowState, MotorState, POS_STOP_F, ProtocolError,
-    VEL_STOP_F, crc32_words,
+    VEL_STOP_F, crc32_words, position_loop_off, velocity_loop_off,
 };
 use proptest::prelude::*;
 
@@ -107,10 +107,68 @@ fn commands_and_states_round_trip_in_both_crc_forms() {
         tau_est: 1.5,
         temperature: 40,
     };
-    let b = s.encode(CrcMode::Plain);
+    let b = s.encode();
     assert_eq!(b.len(), LOW_STATE_LEN);
     assert_eq!(u32::from_le_bytes(b[755..759].try_into().unwrap()), 12345);
-    assert_eq!(LowState::decode(&b, CrcMode::Plain).unwrap(), s);
+    assert_eq!(LowState::decode(&b).unwrap(), s);
+}
+
+/// The SDK's directions: a LowCmd carries the plain or the encrypted CRC, a LowState always the
+/// plain one (the SDK's Recv checks low-level states with the plain CRC only).
+#[test]
+fn states_carry_the_plain_crc_whatever_form_the_commands_use() {
+    let s = LowState {
+        tick: 7,
+        ..LowState::default()
+    };
+    let b = s.encode();
+    // The plain CRC over the first 200 words, stored at 803.
+    assert_eq!(
+        u32::from_le_bytes(b[803..807].try_into().unwrap()),
+        crc32_words(&b, 200)
+    );
+    // A state written with the encrypted form (what the old two-way mode sent) is refused.
+    let mut enc = b;
+    let c = (crc32_words(&b, 200) ^ 0xEDCA_B9DE).rotate_right(8);
+    enc[803..807].copy_from_slice(&c.to_le_bytes());
+    assert!(matches!(
+        LowState::decode(&enc),
+        Err(ProtocolError::Crc { .. })
+    ));
+    // The encrypted command form is the plain CRC XOR 0xEDCAB9DE, rotated right by 8.
+    let cmd = LowCmd::default().encode(CrcMode::Encrypted).unwrap();
+    let plain = crc32_words(&cmd, 152);
+    assert_eq!(
+        u32::from_le_bytes(cmd[610..614].try_into().unwrap()),
+        (plain ^ 0xEDCA_B9DE).rotate_right(8)
+    );
+    assert_eq!("encrypted".parse::<CrcMode>(), Ok(CrcMode::Encrypted));
+    assert_eq!(CrcMode::Plain.name().parse::<CrcMode>(), Ok(CrcMode::Plain));
+    assert!("rot13".parse::<CrcMode>().is_err());
+}
+
+#[test]
+fn the_sdk_stop_values_switch_a_loop_off_and_joint_values_do_not() {
+    // The SDK's PosStopF / VelStopF, and the 1e9 of its Python examples.
+    assert!(position_loop_off(POS_STOP_F) && position_loop_off(-POS_STOP_F));
+    assert!(position_loop_off(1.0e9));
+    assert!(velocity_loop_off(VEL_STOP_F) && velocity_loop_off(-VEL_STOP_F));
+    // Any real joint target keeps its loop on, however far out of the joint's range.
+    for q in [0.0f32, -2.8, 2.8, 1000.0, 1.0e8] {
+        assert!(!position_loop_off(q), "{q}");
+    }
+    for dq in [0.0f32, 30.0, -52.0, 1000.0, 15_999.0] {
+        assert!(!velocity_loop_off(dq), "{dq}");
+    }
+    // A value the wire carries as NaN never drives a loop.
+    assert!(position_loop_off(f32::NAN) && velocity_loop_off(f32::NAN));
+    // The SDK's InitCmdData: both loops off on every motor.
+    let init = LowCmd::default();
+    assert!(
+        init.motors
+            .iter()
+            .all(|m| position_loop_off(m.q) && velocity_loop_off(m.dq))
+    );
 }
 
 #[test]
@@ -157,7 +215,7 @@ proptest! {
     #[test]
     fn decoders_survive_arbitrary_bytes(bytes in prop::collection::vec(any::<u8>(), 0..1000)) {
         let _ = LowCmd::decode(&bytes, CrcMode::Plain);
-        let _ = LowState::decode(&bytes, CrcMode::Encrypted);
+        let _ = LowState::decode(&bytes);
     }
 
     #[test]
@@ -170,7 +228,7 @@ proptest! {
         let c = crc32_words(&cmd, 152).to_le_bytes();
         cmd[610..614].copy_from_slice(&c);
         prop_assert!(LowCmd::decode(&cmd, CrcMode::Plain).is_ok());
-        let _ = LowState::decode(&state, CrcMode::Plain);
+        let _ = LowState::decode(&state);
     }
 }
 
@@ -199,7 +257,7 @@ proptest! {
         state[0] = 0xFE; state[1] = 0xEF; state[2] = 0xFF;
         let c = crc32_words(&state, 200).to_le_bytes();
         state[803..807].copy_from_slice(&c);
-        let s = LowState::decode(&state, CrcMode::Plain);
+        let s = LowState::decode(&state);
         prop_assert!(s.is_ok(), "{:?}", s.err());
         let s = s.unwrap();
         let g = s.imu.projected_gravity();

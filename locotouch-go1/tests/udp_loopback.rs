@@ -34,7 +34,7 @@ fn commands_reach_the_robot_and_states_come_back_and_garbage_is_counted() {
         tick: 77,
         ..LowState::default()
     };
-    let good = state.encode(CrcMode::Plain);
+    let good = state.encode();
     let mut bad = good;
     bad[300] ^= 0xFF;
     robot.send_to(b"not a packet", me).unwrap();
@@ -69,7 +69,7 @@ fn duplicated_reordered_and_frozen_states_are_dropped_and_a_restart_is_followed(
             tick,
             ..LowState::default()
         };
-        robot.send_to(&s.encode(CrcMode::Plain), me).unwrap();
+        robot.send_to(&s.encode(), me).unwrap();
     };
     // 10, 12, 12 (duplicate), 11 (late), 14: the link yields 10, 12, 14.
     for t in [10, 12, 12, 11, 14] {
