@@ -19,7 +19,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::{Parser, ValueEnum};
-use locotouch_env::training::{TaskPreset, TrainEnv, TrainEnvConfig, TrainRecipe};
+use locotouch_env::training::{
+    TaskPreset, TrainEnv, TrainEnvConfig, TrainRecipe, load_actor_critic, warm_start,
+};
 use locotouch_policy::{
     ActorCriticConfig, PpoConfig, Runner, RunnerConfig, Threads, VecEnv, read_csv,
 };
@@ -70,6 +72,12 @@ struct Args {
     /// Continue from `--out`'s checkpoint and log.
     #[arg(long)]
     resume: bool,
+    /// Start a new run from another run's networks (its directory: `config.json` and
+    /// `ppo_last.safetensors`), such as the transport teacher from a locomotion policy: the
+    /// layers are copied, inputs the source lacks (the object state) start at zero weight, the
+    /// action noise is the source's (`locotouch_env::training::warm_start`).
+    #[arg(long, conflicts_with = "resume")]
+    init_from: Option<PathBuf>,
     /// Save the checkpoint and the log every this many iterations.
     #[arg(long, default_value_t = 25)]
     save_every: usize,
@@ -104,6 +112,7 @@ fn recipe(args: &Args) -> TrainRecipe {
             steps_per_env: args.steps_per_env,
             ..PpoConfig::default()
         },
+        warm_start_from: args.init_from.as_ref().map(|p| p.display().to_string()),
     }
 }
 
@@ -145,6 +154,27 @@ fn main() -> Result<(), Error> {
         progress: true,
     };
     let mut runner = Runner::ppo(env, recipe.policy.clone(), recipe.ppo.clone(), config)?;
+    if let Some(dir) = &args.init_from {
+        let source = TrainRecipe::load(dir)?;
+        let net = load_actor_critic(&source, &dir.join("ppo_last.safetensors"))?;
+        let report = warm_start(
+            &net,
+            &source.env,
+            &mut runner.algorithm.ppo.policy,
+            &recipe.env,
+            true,
+        )?;
+        eprintln!(
+            "warm start from {} ({}): actor {:?} copied, {:?} at zero; critic {:?} copied, \
+             {:?} at zero",
+            dir.display(),
+            source.task.name(),
+            report.actor_copied,
+            report.actor_zeroed,
+            report.critic_copied,
+            report.critic_zeroed
+        );
+    }
     if args.resume {
         runner.resume(&checkpoint)?;
         let csv = args.out.join("training.csv");

@@ -420,6 +420,9 @@ pub struct TrainRecipe {
     pub policy: locotouch_policy::ActorCriticConfig,
     /// The algorithm.
     pub ppo: locotouch_policy::PpoConfig,
+    /// The run whose networks this one started from ([`warm_start`]), if any: its directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start_from: Option<String>,
 }
 
 impl TrainRecipe {
@@ -522,4 +525,160 @@ impl std::str::FromStr for TaskPreset {
             )),
         }
     }
+}
+
+/// The named input blocks of a network on `env`, in order: `proprio` (45 x history), then
+/// `object` (13 x history) where that network sees the object state, then `privileged`
+/// ([`crate::PRIVILEGED_CRITIC_DIM`]) for a critic with
+/// [`crate::env::ObservationSet::critic_privileged`].
+pub fn input_blocks(env: &EnvConfig, critic: bool) -> Vec<(&'static str, usize)> {
+    let h = env.observation.history;
+    let mut blocks = vec![("proprio", crate::PROPRIO_FRAME * h)];
+    let object = if critic {
+        env.task == crate::env::Task::Transport
+    } else {
+        env.observations.object_state
+    };
+    if object {
+        blocks.push(("object", crate::OBJECT_FRAME * h));
+    }
+    if critic && env.observations.critic_privileged {
+        blocks.push(("privileged", crate::PRIVILEGED_CRITIC_DIM));
+    }
+    blocks
+}
+
+/// What [`warm_start`] carried over.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct WarmStart {
+    /// Actor input blocks copied from the source.
+    pub actor_copied: Vec<String>,
+    /// Actor input blocks the source lacks: their first-layer weights start at zero, so the
+    /// warm-started actor acts as the source did until training gives them weight.
+    pub actor_zeroed: Vec<String>,
+    /// The same for the critic (empty when the critic was not carried over).
+    pub critic_copied: Vec<String>,
+    /// Critic input blocks started at zero.
+    pub critic_zeroed: Vec<String>,
+}
+
+/// Starts `to` (a network for `to_env`) from `from` (trained on `from_env`), such as a transport
+/// teacher from a locomotion policy: every layer is copied, and the first layer's input columns
+/// are matched by block ([`input_blocks`]); a block `to` has and `from` lacks (the object state)
+/// gets zero weights. The action noise is copied too. The critic is carried over the same way
+/// when `critic` is true (its values then start on the source task's returns). Layer widths
+/// must agree; an error names the first that does not, and `to` is left unchanged.
+pub fn warm_start(
+    from: &ActorCritic,
+    from_env: &EnvConfig,
+    to: &mut ActorCritic,
+    to_env: &EnvConfig,
+    critic: bool,
+) -> Result<WarmStart> {
+    let mut out = WarmStart::default();
+    let mut next = to.clone();
+    let (copied, zeroed) = copy_mlp(
+        "actor",
+        &from.actor,
+        &input_blocks(from_env, false),
+        &mut next.actor,
+        &input_blocks(to_env, false),
+    )?;
+    (out.actor_copied, out.actor_zeroed) = (copied, zeroed);
+    if next.head.log_std.value.len() != from.head.log_std.value.len() {
+        return Err(EnvError::Model(format!(
+            "warm start: {} actions in the source, {} here",
+            from.head.log_std.value.len(),
+            next.head.log_std.value.len()
+        )));
+    }
+    next.head.log_std.value.clone_from(&from.head.log_std.value);
+    if critic {
+        let (copied, zeroed) = copy_mlp(
+            "critic",
+            &from.critic,
+            &input_blocks(from_env, true),
+            &mut next.critic,
+            &input_blocks(to_env, true),
+        )?;
+        (out.critic_copied, out.critic_zeroed) = (copied, zeroed);
+    }
+    *to = next;
+    Ok(out)
+}
+
+type BlockNames = (Vec<String>, Vec<String>);
+
+fn copy_mlp(
+    what: &str,
+    from: &locotouch_policy::Mlp,
+    from_blocks: &[(&'static str, usize)],
+    to: &mut locotouch_policy::Mlp,
+    to_blocks: &[(&'static str, usize)],
+) -> Result<BlockNames> {
+    let bad = |m: String| EnvError::Model(format!("warm start ({what}): {m}"));
+    if from.layers.len() != to.layers.len() {
+        return Err(bad(format!(
+            "{} layers in the source, {} here",
+            from.layers.len(),
+            to.layers.len()
+        )));
+    }
+    let width = |b: &[(&str, usize)]| b.iter().map(|(_, w)| w).sum::<usize>();
+    if from.inputs() != width(from_blocks) || to.inputs() != width(to_blocks) {
+        return Err(bad(format!(
+            "inputs {} / {} do not match the environments' blocks {} / {}",
+            from.inputs(),
+            to.inputs(),
+            width(from_blocks),
+            width(to_blocks)
+        )));
+    }
+    for (k, (a, b)) in from.layers.iter().zip(&to.layers).enumerate() {
+        if a.outputs() != b.outputs() || (k > 0 && a.inputs() != b.inputs()) {
+            return Err(bad(format!(
+                "layer {k} is {} x {} in the source, {} x {} here",
+                a.outputs(),
+                a.inputs(),
+                b.outputs(),
+                b.inputs()
+            )));
+        }
+    }
+    let offsets = |blocks: &[(&'static str, usize)]| {
+        let mut at = 0;
+        blocks
+            .iter()
+            .map(|&(name, w)| {
+                at += w;
+                (name, at - w, w)
+            })
+            .collect::<Vec<_>>()
+    };
+    let (src, dst) = (offsets(from_blocks), offsets(to_blocks));
+    let (mut copied, mut zeroed) = (Vec::new(), Vec::new());
+    let (first_from, first_to) = (&from.layers[0], &mut to.layers[0]);
+    let (fi, ti) = (first_from.inputs(), first_to.inputs());
+    for &(name, at, w) in &dst {
+        let source = src.iter().find(|(n, _, sw)| *n == name && *sw == w);
+        for row in 0..first_to.outputs() {
+            let d = &mut first_to.weight.value[row * ti + at..row * ti + at + w];
+            match source {
+                Some(&(_, s_at, _)) => d.copy_from_slice(
+                    &first_from.weight.value[row * fi + s_at..row * fi + s_at + w],
+                ),
+                None => d.fill(0.0),
+            }
+        }
+        match source {
+            Some(_) => copied.push(name.to_string()),
+            None => zeroed.push(name.to_string()),
+        }
+    }
+    first_to.bias.value.clone_from(&first_from.bias.value);
+    for (a, b) in from.layers.iter().zip(to.layers.iter_mut()).skip(1) {
+        b.weight.value.clone_from(&a.weight.value);
+        b.bias.value.clone_from(&a.bias.value);
+    }
+    Ok((copied, zeroed))
 }

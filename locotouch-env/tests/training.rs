@@ -239,7 +239,10 @@ fn the_privileged_critic_sees_the_base_velocity_and_the_foot_timers_and_the_acto
     let (mut a, mut b) = (vec![0.0; plain.actor_dim()], vec![0.0; env.actor_dim()]);
     plain.write_actor(&mut a).unwrap();
     env.write_actor(&mut b).unwrap();
-    assert_eq!(a, b, "the actor's input is the same with and without the block");
+    assert_eq!(
+        a, b,
+        "the actor's input is the same with and without the block"
+    );
     let (mut c0, mut c) = (vec![0.0; plain.critic_dim()], vec![0.0; env.critic_dim()]);
     plain.write_critic(&mut c0).unwrap();
     env.write_critic(&mut c).unwrap();
@@ -262,4 +265,64 @@ fn the_privileged_critic_sees_the_base_velocity_and_the_foot_timers_and_the_acto
     assert!(p[12..16].iter().all(|&t| t > 0.1), "{p:?}");
     // A wrong buffer is an error, not a panic.
     assert!(env.write_critic(&mut c0).is_err());
+}
+
+#[test]
+fn a_teacher_warm_started_from_a_locomotion_policy_acts_as_it_did_until_trained() {
+    use locotouch_env::training::{input_blocks, warm_start};
+    use locotouch_policy::ActorCritic;
+    let (loco_env, teacher_env) = (EnvConfig::locomotion_only(), EnvConfig::teacher());
+    let dims = |env: &EnvConfig| {
+        let w = |c: bool| input_blocks(env, c).iter().map(|b| b.1).sum::<usize>();
+        (w(false), w(true))
+    };
+    let ((la, lc), (ta, tc)) = (dims(&loco_env), dims(&teacher_env));
+    assert_eq!((la, lc, ta, tc), (270, 270, 348, 348));
+    let net = |obs_dim, critic_obs_dim, seed| {
+        ActorCritic::new(ActorCriticConfig {
+            obs_dim,
+            critic_obs_dim,
+            actions: 12,
+            actor_hidden: vec![32, 16],
+            critic_hidden: vec![32, 16],
+            initial_std: 0.5,
+            seed,
+            ..ActorCriticConfig::default()
+        })
+        .unwrap()
+    };
+    let mut loco = net(la, lc, 1);
+    loco.head.log_std.value.iter_mut().for_each(|v| *v = -1.0);
+    let mut teacher = net(ta, tc, 2);
+    let report = warm_start(&loco, &loco_env, &mut teacher, &teacher_env, true).unwrap();
+    assert_eq!(report.actor_copied, ["proprio"]);
+    assert_eq!(report.actor_zeroed, ["object"]);
+    assert_eq!(report.critic_zeroed, ["object"]);
+    assert_eq!(teacher.head.log_std.value, loco.head.log_std.value);
+    // Same actions and values from the proprioception, whatever the object state says.
+    let proprio: Vec<f32> = (0..la)
+        .map(|k| ((k * 37 % 101) as f32 / 50.0) - 1.0)
+        .collect();
+    let mut full = proprio.clone();
+    full.extend((0..ta - la).map(|k| k as f32 * 0.1 - 3.0));
+    let par = Threads::Count(1).par();
+    let (mut a, mut b) = (vec![0.0; 12], vec![0.0; 12]);
+    loco.act_inference(&proprio, 1, &mut a, par).unwrap();
+    teacher.act_inference(&full, 1, &mut b, par).unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() < 1e-5, "{a:?} vs {b:?}");
+    }
+    // Networks of other widths are refused and the target is left as it was.
+    let mut narrow = ActorCritic::new(ActorCriticConfig {
+        actor_hidden: vec![64, 16],
+        ..teacher.config.clone()
+    })
+    .unwrap();
+    let before = narrow.clone();
+    let e = warm_start(&loco, &loco_env, &mut narrow, &teacher_env, true).unwrap_err();
+    assert!(e.to_string().contains("layer 0"), "{e}");
+    assert_eq!(
+        narrow.actor.layers[0].weight.value,
+        before.actor.layers[0].weight.value
+    );
 }

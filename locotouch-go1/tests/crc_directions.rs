@@ -13,20 +13,7 @@ use locotouch_go1::{CrcMode, LowCmd, SimGo1, SimGo1Config, UdpConfig, UdpLink};
 /// (commands the robot accepted, commands it rejected for their CRC, states the link accepted,
 /// datagrams the link rejected).
 fn exchange(link_crc: CrcMode, robot_crc: CrcMode) -> (u64, u64, u64, u64) {
-    let sim = SimGo1::start(SimGo1Config {
-        crc: robot_crc,
-        realtime: false,
-        ..SimGo1Config::default()
-    })
-    .unwrap();
-    let mut link = UdpLink::open(UdpConfig {
-        robot: sim.addr(),
-        local: SocketAddr::from(([127, 0, 0, 1], 0)),
-        recv_timeout: Duration::from_millis(5),
-        crc: link_crc,
-        ..UdpConfig::default()
-    })
-    .unwrap();
+    let (sim, mut link) = rig(link_crc, robot_crc, true);
     let cmd = LowCmd::default();
     for _ in 0..50 {
         link.send(&cmd).unwrap();
@@ -45,6 +32,26 @@ fn exchange(link_crc: CrcMode, robot_crc: CrcMode) -> (u64, u64, u64, u64) {
         stats.received,
         stats.rejected,
     )
+}
+
+/// A simulated robot stepping as fast as it can, and a link to it.
+fn rig(link_crc: CrcMode, robot_crc: CrcMode, reject_stale_ticks: bool) -> (SimGo1, UdpLink) {
+    let sim = SimGo1::start(SimGo1Config {
+        crc: robot_crc,
+        realtime: false,
+        ..SimGo1Config::default()
+    })
+    .unwrap();
+    let link = UdpLink::open(UdpConfig {
+        robot: sim.addr(),
+        local: SocketAddr::from(([127, 0, 0, 1], 0)),
+        recv_timeout: Duration::from_millis(5),
+        crc: link_crc,
+        reject_stale_ticks,
+        ..UdpConfig::default()
+    })
+    .unwrap();
+    (sim, link)
 }
 
 #[test]
@@ -86,19 +93,8 @@ fn a_robot_rejects_every_command_in_the_other_form_and_sends_nothing() {
 
 #[test]
 fn ticks_grow_by_whole_periods_of_simulated_time() {
-    let sim = SimGo1::start(SimGo1Config {
-        realtime: false,
-        ..SimGo1Config::default()
-    })
-    .unwrap();
-    let mut link = UdpLink::open(UdpConfig {
-        robot: sim.addr(),
-        local: SocketAddr::from(([127, 0, 0, 1], 0)),
-        recv_timeout: Duration::from_millis(5),
-        reject_stale_ticks: false,
-        ..UdpConfig::default()
-    })
-    .unwrap();
+    // Stale ticks are kept: the test sees every state the robot sent.
+    let (sim, mut link) = rig(CrcMode::Plain, CrcMode::Plain, false);
     let mut ticks = Vec::new();
     while ticks.len() < 300 {
         link.send(&LowCmd::default()).unwrap();
