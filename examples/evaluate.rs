@@ -103,8 +103,14 @@ fn main() -> Result<(), Error> {
         t.trajectories
     );
     println!(
-        "failures B {:?}, T {:?}; T tracking error {:.3} m/s, {:.3} rad/s",
-        b.failures, t.failures, t.lin_vel_error_m_s, t.ang_vel_error_rad_s
+        "failures B {:?}, T {:?}; T tracking error {:.3} m/s, {:.3} rad/s (standing still: \
+         {:.3} m/s, {:.3} rad/s)",
+        b.failures,
+        t.failures,
+        t.lin_vel_error_m_s,
+        t.ang_vel_error_rad_s,
+        t.standing_lin_vel_error_m_s,
+        t.standing_ang_vel_error_rad_s
     );
     let json = args
         .json

@@ -249,6 +249,14 @@ pub struct TaskOutcome {
     pub lin_vel_error_m_s: f64,
     /// Mean yaw-rate tracking error while commanded, rad/s.
     pub ang_vel_error_rad_s: f64,
+    /// The planar error a robot standing still would have for the same commands (the mean
+    /// commanded planar speed), m/s: a policy that does not follow its commands scores about
+    /// this, whatever its success rate.
+    #[serde(default)]
+    pub standing_lin_vel_error_m_s: f64,
+    /// The yaw-rate error of a robot standing still (the mean commanded yaw rate), rad/s.
+    #[serde(default)]
+    pub standing_ang_vel_error_rad_s: f64,
 }
 
 /// The paper's success table for one policy: B (zero command) and T (non-zero commands).
@@ -354,6 +362,7 @@ fn run_task(
         .map(|t| (t.name().to_string(), 0))
         .collect();
     let (mut lin_err, mut ang_err, mut err_n) = (0.0f64, 0.0f64, 0u64);
+    let (mut lin_still, mut ang_still) = (0.0f64, 0.0f64);
     while runs.iter().any(|r| *r < per_world) {
         policy.act(&out.actor, worlds, &mut actions)?;
         batch.step(&actions, &mut out)?;
@@ -367,6 +376,9 @@ fn run_task(
                 lin_err += f64::from(l);
                 ang_err += f64::from(a);
                 err_n += 1;
+                let c = batch.envs()[w].command();
+                lin_still += f64::from(c[0].hypot(c[1]));
+                ang_still += f64::from(c[2].abs());
             }
             if out.terminated[w] || out.truncated[w] {
                 let survived = if out.terminated[w] {
@@ -402,6 +414,8 @@ fn run_task(
         failures,
         lin_vel_error_m_s: lin_err / k,
         ang_vel_error_rad_s: ang_err / k,
+        standing_lin_vel_error_m_s: lin_still / k,
+        standing_ang_vel_error_rad_s: ang_still / k,
     })
 }
 

@@ -48,7 +48,6 @@ fn rig(link_crc: CrcMode, robot_crc: CrcMode, reject_stale_ticks: bool) -> (SimG
         recv_timeout: Duration::from_millis(5),
         crc: link_crc,
         reject_stale_ticks,
-        ..UdpConfig::default()
     })
     .unwrap();
     (sim, link)

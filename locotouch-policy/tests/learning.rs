@@ -424,3 +424,126 @@ fn the_same_runner_drives_dagger_logs_it_and_resumes_it() {
     assert!(p.resume(&dir.join("dagger_last.safetensors")).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A point mass that must move at a commanded speed, rewarded as the transport task rewards its
+/// tracking (`0.02 exp(-|v - c| / 0.25)`) beside a larger constant alive term; the command is
+/// redrawn every 50 steps and is part of the observation, the speed is observed with noise.
+/// A policy that ignores its command scores about 0.42 of the tracking reward.
+struct CommandedMass {
+    v: Vec<f32>,
+    c: Vec<f32>,
+    t: Vec<u32>,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl CommandedMass {
+    const EPISODE: u32 = 200;
+
+    fn new(n: usize, seed: u64) -> Self {
+        use rand::SeedableRng;
+        Self {
+            v: vec![0.0; n],
+            c: vec![0.0; n],
+            t: vec![0; n],
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    fn observe(&mut self, out: &mut StepBuffers) {
+        use rand::Rng;
+        for e in 0..self.v.len() {
+            let noisy = self.v[e] + self.rng.random_range(-0.1..0.1);
+            out.obs[2 * e..2 * e + 2].copy_from_slice(&[self.c[e], noisy]);
+            out.critic_obs[2 * e..2 * e + 2].copy_from_slice(&[self.c[e], self.v[e]]);
+        }
+    }
+}
+
+impl VecEnv for CommandedMass {
+    fn num_envs(&self) -> usize {
+        self.v.len()
+    }
+    fn obs_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn reset(&mut self, out: &mut StepBuffers) -> locotouch_policy::Result<()> {
+        use rand::Rng;
+        for e in 0..self.v.len() {
+            self.v[e] = 0.0;
+            self.c[e] = self.rng.random_range(-0.5..0.5);
+            self.t[e] = self.rng.random_range(0..Self::EPISODE);
+        }
+        self.observe(out);
+        Ok(())
+    }
+    fn step(&mut self, actions: &[f32], out: &mut StepBuffers) -> locotouch_policy::Result<()> {
+        use rand::Rng;
+        for (e, &action) in actions.iter().enumerate().take(self.v.len()) {
+            let a = action.clamp(-4.0, 4.0);
+            self.v[e] = 0.8 * self.v[e] + 0.05 * a;
+            out.rewards[e] = 0.2 + 0.02 * (-(self.v[e] - self.c[e]).abs() / 0.25).exp();
+            self.t[e] += 1;
+            out.terminated[e] = false;
+            out.truncated[e] = self.t[e] >= Self::EPISODE;
+            if out.truncated[e] {
+                self.t[e] = 0;
+                self.v[e] = 0.0;
+            }
+            if self.t[e].is_multiple_of(50) {
+                self.c[e] = self.rng.random_range(-0.5..0.5);
+            }
+        }
+        self.observe(out);
+        Ok(())
+    }
+}
+
+/// The tracking signal of the transport task is small beside its alive term; PPO with the
+/// authors' hyper-parameters must still learn to follow the command.
+#[test]
+fn ppo_learns_to_follow_a_commanded_speed_next_to_a_large_alive_reward() {
+    let env = CommandedMass::new(64, 5);
+    let policy = ActorCriticConfig {
+        obs_dim: 2,
+        critic_obs_dim: 2,
+        actions: 1,
+        actor_hidden: vec![32, 32],
+        critic_hidden: vec![32, 32],
+        seed: 5,
+        ..ActorCriticConfig::default()
+    };
+    let cfg = RunnerConfig {
+        progress: false,
+        ..RunnerConfig::default()
+    };
+    let mut runner = PpoRunner::ppo(env, policy, PpoConfig::default(), cfg).unwrap();
+    let error = |net: &mut ActorCritic| {
+        // Mean |v - c| over commands across the range, acting on the mean action.
+        let mut total = 0.0;
+        for k in 0..11 {
+            let c = -0.5 + 0.1 * k as f32;
+            let mut v = 0.0f32;
+            let mut a = [0.0f32];
+            for step in 0..60 {
+                net.act_inference(&[c, v], 1, &mut a, Par::Seq).unwrap();
+                v = 0.8 * v + 0.05 * a[0].clamp(-4.0, 4.0);
+                if step >= 30 {
+                    total += (v - c).abs() / 30.0;
+                }
+            }
+        }
+        total / 11.0
+    };
+    let before = error(&mut runner.algorithm.ppo.policy);
+    runner.learn(150).unwrap();
+    let after = error(&mut runner.algorithm.ppo.policy);
+    // Standing still errs by 0.27 on average over these commands.
+    assert!(
+        before > 0.15,
+        "an untrained policy should not track ({before:.3})"
+    );
+    assert!(after < 0.1, "tracking error {before:.3} -> {after:.3}");
+}
