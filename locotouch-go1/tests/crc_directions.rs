@@ -17,7 +17,13 @@ fn exchange(link_crc: CrcMode, robot_crc: CrcMode) -> (u64, u64, u64, u64) {
     let cmd = LowCmd::default();
     for _ in 0..50 {
         link.send(&cmd).unwrap();
-        while link.recv().unwrap().is_some() {}
+        // A robot stepping as fast as it can sends states faster than they are read: take a
+        // few per command, not all.
+        for _ in 0..4 {
+            if link.recv().unwrap().is_none() {
+                break;
+            }
+        }
     }
     // Let the robot read the last datagrams, then drain the states still in flight.
     let until = Instant::now() + Duration::from_millis(200);
@@ -97,7 +103,7 @@ fn ticks_grow_by_whole_periods_of_simulated_time() {
     let mut ticks = Vec::new();
     while ticks.len() < 300 {
         link.send(&LowCmd::default()).unwrap();
-        while let Some(s) = link.recv().unwrap() {
+        if let Some(s) = link.recv().unwrap() {
             ticks.push(s.tick);
         }
     }
