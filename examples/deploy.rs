@@ -13,7 +13,9 @@
 //!     --checkpoint student.safetensors --tactile /dev/ttyUSB0 --operator remote
 //! ```
 //!
-//! Operators: `script` (the simulated robot's default), `remote` (the Unitree remote, read from
+//! Operators: `script` (the simulated robot's default), `script:transport` (the paper's
+//! real-world test: 6 m forward at 0.3 m/s, a 90 degree turn, stop, lie down; with
+//! `--seconds 0`), `remote` (the Unitree remote, read from
 //! the robot's state), `joystick:/dev/input/js0` (a DualSense or Xbox pad), `keyboard` (keys on
 //! standard input: `i` stand up, `k` lie down, `j` policy, `l` zero-command policy, `w a s d
 //! q e` to steer, `x` to stop). With `--seconds 0` the run ends once the operator has laid
@@ -99,6 +101,7 @@ fn operator(
 ) -> Result<Box<dyn OperatorSource>, BoxError> {
     Ok(match name {
         "script" => Box::new(sim_script(seconds, stand_s)),
+        "script:transport" => Box::new(transport_script(stand_s)),
         "remote" => Box::new(UnitreeRemote::new(state.clone())),
         "keyboard" => {
             eprintln!(
@@ -114,7 +117,8 @@ fn operator(
             )?),
             None => {
                 return Err(format!(
-                    "unknown operator {other:?}: script, remote, keyboard or joystick:PATH"
+                    "unknown operator {other:?}: script, script:transport, remote, keyboard or \
+                     joystick:PATH"
                 )
                 .into());
             }
@@ -152,6 +156,59 @@ fn sim_script(seconds: f64, stand_s: f64) -> ScriptedOperator {
             },
         ),
         (walk_to, idle),
+        (lie_at, press(Button::Down)),
+        (lie_at + 0.1, idle),
+    ])
+}
+
+/// The stick travel that commands `value` of a `max` range through the operator's dead zone
+/// (the default 0.1).
+fn stick_for(value: f32, max: f32) -> f32 {
+    let d = locotouch_go1::OperatorConfig::default().deadzone;
+    value.signum() * (d + (1.0 - d) * (value.abs() / max).min(1.0))
+}
+
+/// The paper's real-world transport test as a script: stand up, load the cylinder (the
+/// simulated operator puts it on the standing robot), zero-command policy, then the policy
+/// walking forward at 0.3 m/s for 20 s (6 m), turning left in place at 0.4 rad/s for 3.9 s
+/// (90 degrees), standing still for 2 s, and lying down. Ends with the lie-down (`--seconds 0`).
+fn transport_script(stand_s: f64) -> ScriptedOperator {
+    let max = locotouch_go1::OperatorConfig::default().max_command;
+    let press = |b| OperatorInput {
+        dpad: Some(b),
+        ..OperatorInput::default()
+    };
+    let idle = OperatorInput::default();
+    let zero_policy_at = 0.5 + stand_s + 0.5;
+    let policy_at = zero_policy_at + 1.0;
+    let walk_from = policy_at + 1.0;
+    let turn_from = walk_from + 20.0;
+    let stop_at = turn_from + 3.9;
+    let lie_at = stop_at + 2.0;
+    ScriptedOperator::new(vec![
+        (0.0, idle),
+        (0.5, press(Button::Up)),
+        (0.6, idle),
+        (zero_policy_at, press(Button::Right)),
+        (zero_policy_at + 0.1, idle),
+        (policy_at, press(Button::Left)),
+        (policy_at + 0.1, idle),
+        (
+            walk_from,
+            OperatorInput {
+                left: [0.0, stick_for(0.3, max[0])],
+                ..idle
+            },
+        ),
+        (
+            turn_from,
+            OperatorInput {
+                // Right stick left = turn left (positive yaw rate).
+                right: [-stick_for(0.4, max[2]), 0.0],
+                ..idle
+            },
+        ),
+        (stop_at, idle),
         (lie_at, press(Button::Down)),
         (lie_at + 0.1, idle),
     ])
@@ -312,8 +369,14 @@ fn run(args: Args) -> Result<(), BoxError> {
     print_report(&report, elapsed);
     if let Some(s) = status {
         println!(
-            "simulated robot: base height {:.3} m, tilt {:.2} rad, object on the robot: {}",
-            s.base_height_m, s.tilt_rad, s.object_on_robot
+            "simulated robot: base height {:.3} m, tilt {:.2} rad, walked to ({:.2}, {:.2}) m \
+             ({:.2} m from the start), object on the robot: {}",
+            s.base_height_m,
+            s.tilt_rad,
+            s.base_xy_m[0],
+            s.base_xy_m[1],
+            s.base_xy_m[0].hypot(s.base_xy_m[1]),
+            s.object_on_robot
         );
     }
     if let Some(robot) = sim_robot {

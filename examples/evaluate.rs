@@ -5,7 +5,12 @@
 //! ```text
 //! cargo run --release --example evaluate -- --model models/teacher
 //! cargo run --release --example evaluate -- --model models/locomotion --task teacher
+//! cargo run --release --example evaluate -- --model models/student
 //! ```
+//!
+//! A PPO model directory (`train`'s) is run by its actor's mean action; a student directory
+//! (`distill`'s: `config.json` a `DistillRecipe`, weights in `student.safetensors`) by the
+//! student with its memory, on its distillation environment (the skin on).
 //!
 //! Prints the table B-5s, B-10s, T-5s, T-10s with counts and writes it as JSON
 //! (`--json`, default `<model>/eval.json`). `--task` evaluates the policy on another task's
@@ -15,6 +20,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Parser;
+use locotouch_env::distill::{DistillRecipe, StudentPolicy, TactileInput, load_student};
 use locotouch_env::training::{
     EvalConfig, MeanAction, TaskPreset, TrainRecipe, evaluate, load_actor_critic,
 };
@@ -28,9 +34,10 @@ struct Args {
     /// Model directory (config.json and the checkpoint).
     #[arg(long)]
     model: PathBuf,
-    /// Checkpoint file in the model directory.
-    #[arg(long, default_value = "ppo_last.safetensors")]
-    checkpoint: String,
+    /// Checkpoint file in the model directory (default `ppo_last.safetensors` for a PPO
+    /// policy, `student.safetensors` for a student).
+    #[arg(long)]
+    checkpoint: Option<String>,
     /// Evaluate on this task's environment instead of the model's own (teacher,
     /// teacher-no-object, locomotion).
     #[arg(long)]
@@ -57,31 +64,59 @@ fn main() -> Result<(), Error> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.max(1))
         .build_global()?;
-    let recipe = TrainRecipe::load(&args.model)?;
-    let mut net = load_actor_critic(&recipe, &args.model.join(&args.checkpoint))?;
-    let (task_name, env) = match args.task {
-        None => (recipe.task.name().to_string(), recipe.env.clone()),
-        Some(t) => (t.name().to_string(), t.env()),
-    };
     let eval = EvalConfig {
         trajectories: args.trajectories,
         worlds: args.worlds,
         seed: args.seed,
         ..EvalConfig::default()
     };
+    let threads = Threads::Count(args.threads);
     let t0 = Instant::now();
-    let mut policy = MeanAction {
-        net: &mut net,
-        threads: Threads::Count(args.threads),
+    let (kind, task_name, table) = match TrainRecipe::load(&args.model) {
+        Ok(recipe) => {
+            let file = args.checkpoint.as_deref().unwrap_or("ppo_last.safetensors");
+            let mut net = load_actor_critic(&recipe, &args.model.join(file))?;
+            let (task_name, env) = match args.task {
+                None => (recipe.task.name().to_string(), recipe.env.clone()),
+                Some(t) => (t.name().to_string(), t.env()),
+            };
+            let mut policy = MeanAction {
+                net: &mut net,
+                threads,
+            };
+            let table = evaluate(&env, &mut policy, &eval)?;
+            (recipe.task.name().to_string(), task_name, table)
+        }
+        Err(ppo_err) => {
+            let recipe = DistillRecipe::load(&args.model).map_err(|e| {
+                format!(
+                    "{} is neither a PPO model ({ppo_err}) nor a student ({e})",
+                    args.model.display()
+                )
+            })?;
+            if args.task.is_some() {
+                return Err("--task applies to PPO policies; a student runs on its own \
+                            distillation environment"
+                    .into());
+            }
+            let file = args.checkpoint.as_deref().unwrap_or("student.safetensors");
+            let student = load_student(&recipe, &args.model.join(file))?;
+            let name = match recipe.distill_env.tactile {
+                TactileInput::Skin => "student",
+                TactileInput::Zeros => "student_no_tactile",
+            };
+            let mut policy = StudentPolicy::new(student, recipe.distill_env.tactile, threads);
+            let table = evaluate(&recipe.env, &mut policy, &eval)?;
+            (name.to_string(), name.to_string(), table)
+        }
     };
-    let table = evaluate(&env, &mut policy, &eval)?;
     let secs = t0.elapsed().as_secs_f64();
     let b = &table.balance;
     let t = &table.transport;
     println!(
         "policy {} ({}) on {task_name}, {} + {} trajectories, {secs:.0} s",
         args.model.display(),
-        recipe.task.name(),
+        kind,
         b.trajectories,
         t.trajectories
     );

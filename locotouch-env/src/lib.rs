@@ -12,6 +12,11 @@
 //! observations, tactile signal chain, every reward term, terminations, domain randomisation,
 //! pushes) and `BatchEnv`, which steps many with rayon, bit-identically for any thread count.
 //!
+//! With the feature `policy`: training with locotouch-policy ([`training`]: PPO's `TrainEnv`,
+//! the paper's success protocol `evaluate`, warm starts) and distillation of the tactile student
+//! ([`distill`]: DAgger's `DistillBatch` on the authors' distillation environment, the student
+//! in the protocol).
+//!
 //! ```no_run
 //! # #[cfg(feature = "sim")]
 //! # fn main() -> Result<(), locotouch_env::EnvError> {
@@ -51,6 +56,8 @@ mod action;
 mod batch;
 pub mod commands;
 pub mod discrepancy;
+#[cfg(feature = "policy")]
+pub mod distill;
 #[cfg(feature = "sim")]
 pub mod env;
 mod error;

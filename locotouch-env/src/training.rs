@@ -282,11 +282,24 @@ impl SuccessTable {
     }
 }
 
-/// A deterministic policy as the protocol runs it: `obs` is `[n, actor_dim]`, `actions`
-/// `[n, 12]`.
+/// What a policy reads at one step of the protocol, for `n` worlds.
+#[derive(Debug, Clone, Copy)]
+pub struct PolicyInput<'a> {
+    /// Worlds.
+    pub n: usize,
+    /// Actor inputs `[n, actor_dim]`.
+    pub actor: &'a [f32],
+    /// Tactile maps `[n, tactile_dim]` (empty when the environment's tactile group is off).
+    pub tactile: &'a [f32],
+    /// `[n]`: the world's observation is the first of a new episode (a recurrent policy
+    /// zeroes its memory there).
+    pub episode_start: &'a [bool],
+}
+
+/// A deterministic policy as the protocol runs it: `actions` is `[n, 12]`.
 pub trait EvalPolicy {
-    /// Writes the actions for `n` observations.
-    fn act(&mut self, obs: &[f32], n: usize, actions: &mut [f32]) -> Result<()>;
+    /// Writes the actions for `input`.
+    fn act(&mut self, input: &PolicyInput<'_>, actions: &mut [f32]) -> Result<()>;
 }
 
 /// An actor-critic's mean action.
@@ -298,9 +311,9 @@ pub struct MeanAction<'a> {
 }
 
 impl EvalPolicy for MeanAction<'_> {
-    fn act(&mut self, obs: &[f32], n: usize, actions: &mut [f32]) -> Result<()> {
+    fn act(&mut self, input: &PolicyInput<'_>, actions: &mut [f32]) -> Result<()> {
         self.net
-            .act_inference(obs, n, actions, self.threads.par())
+            .act_inference(input.actor, input.n, actions, self.threads.par())
             .map_err(|e| EnvError::Model(format!("policy: {e}")))
     }
 }
@@ -363,9 +376,22 @@ fn run_task(
         .collect();
     let (mut lin_err, mut ang_err, mut err_n) = (0.0f64, 0.0f64, 0u64);
     let (mut lin_still, mut ang_still) = (0.0f64, 0.0f64);
+    let mut episode_start = vec![true; worlds];
     while runs.iter().any(|r| *r < per_world) {
-        policy.act(&out.actor, worlds, &mut actions)?;
+        let input = PolicyInput {
+            n: worlds,
+            actor: &out.actor,
+            tactile: &out.tactile,
+            episode_start: &episode_start,
+        };
+        policy.act(&input, &mut actions)?;
         batch.step(&actions, &mut out)?;
+        for (s, (&te, &tr)) in episode_start
+            .iter_mut()
+            .zip(out.terminated.iter().zip(&out.truncated))
+        {
+            *s = te || tr;
+        }
         for w in 0..worlds {
             if runs[w] >= per_world {
                 continue;
@@ -445,19 +471,28 @@ impl TrainRecipe {
 
     /// Reads `dir/config.json`.
     pub fn load(dir: &std::path::Path) -> Result<Self> {
-        let path = dir.join(Self::FILE);
-        let text = std::fs::read_to_string(&path)?;
-        serde_json::from_str(&text).map_err(|e| EnvError::Model(format!("{}: {e}", path.display())))
+        load_json(&dir.join(Self::FILE))
     }
 
     /// Writes `dir/config.json`.
     pub fn save(&self, dir: &std::path::Path) -> Result<()> {
-        std::fs::create_dir_all(dir)?;
-        let text = serde_json::to_string_pretty(self)
-            .map_err(|e| EnvError::Model(format!("recipe: {e}")))?;
-        std::fs::write(dir.join(Self::FILE), text)?;
-        Ok(())
+        save_json(self, dir, Self::FILE)
     }
+}
+
+/// Reads a JSON file (a recipe), saying which file a parse error is in.
+pub(crate) fn load_json<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T> {
+    let text = std::fs::read_to_string(path)?;
+    serde_json::from_str(&text).map_err(|e| EnvError::Model(format!("{}: {e}", path.display())))
+}
+
+/// Writes `value` as pretty JSON to `dir/file`, creating `dir`.
+pub(crate) fn save_json<T: Serialize>(value: &T, dir: &std::path::Path, file: &str) -> Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let text =
+        serde_json::to_string_pretty(value).map_err(|e| EnvError::Model(format!("{file}: {e}")))?;
+    std::fs::write(dir.join(file), text)?;
+    Ok(())
 }
 
 /// Loads a trained actor-critic from `checkpoint`, checking that it has the recipe's shape.

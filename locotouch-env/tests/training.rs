@@ -2,7 +2,9 @@
 
 #![allow(clippy::unwrap_used)]
 
-use locotouch_env::training::{EvalConfig, EvalPolicy, TrainEnv, TrainEnvConfig, evaluate};
+use locotouch_env::training::{
+    EvalConfig, EvalPolicy, PolicyInput, TrainEnv, TrainEnvConfig, evaluate,
+};
 use locotouch_env::{BatchEnv, EnvConfig, Result, Termination};
 use locotouch_policy::{
     ActorCriticConfig, PpoConfig, Runner, RunnerConfig, StepBuffers, Threads, VecEnv,
@@ -167,7 +169,7 @@ fn the_adapter_writes_observations_into_the_trainers_buffers() {
 struct Stand;
 
 impl EvalPolicy for Stand {
-    fn act(&mut self, _obs: &[f32], _n: usize, actions: &mut [f32]) -> Result<()> {
+    fn act(&mut self, _input: &PolicyInput<'_>, actions: &mut [f32]) -> Result<()> {
         actions.fill(0.0);
         Ok(())
     }
@@ -177,7 +179,7 @@ impl EvalPolicy for Stand {
 struct Flail;
 
 impl EvalPolicy for Flail {
-    fn act(&mut self, _obs: &[f32], _n: usize, actions: &mut [f32]) -> Result<()> {
+    fn act(&mut self, _input: &PolicyInput<'_>, actions: &mut [f32]) -> Result<()> {
         for (i, a) in actions.iter_mut().enumerate() {
             *a = if (i / 3) % 2 == 0 { 8.0 } else { -8.0 };
         }

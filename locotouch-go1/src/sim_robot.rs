@@ -99,6 +99,8 @@ pub struct SimStatus {
     pub time_s: f64,
     /// Base height above the ground, m.
     pub base_height_m: f32,
+    /// Base position on the ground plane (world x, y), m: where the robot has walked to.
+    pub base_xy_m: [f32; 2],
     /// Tilt of the base from upright, rad.
     pub tilt_rad: f32,
     /// Whether the object touches the robot.
@@ -569,6 +571,7 @@ fn run(
         out.status.publish(SimStatus {
             time_s,
             base_height_m: s.base_pos_w[2],
+            base_xy_m: [s.base_pos_w[0], s.base_pos_w[1]],
             tilt_rad: (-rotate_into_body(quat, [0.0, 0.0, -1.0])[2])
                 .clamp(-1.0, 1.0)
                 .acos(),

@@ -117,18 +117,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rt.step(&prop, &tac, &mut act).expect("shapes")
     });
     println!("student_step_b1 {us:.1}");
+    // Random proprioception, 10 % of the taxels on, random labels, every step valid.
+    let sequences = |rng: &mut ChaCha8Rng, rows: usize| {
+        let props: Vec<f32> = (0..rows * 270)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let tacs: Vec<f32> = (0..rows * 442)
+            .map(|_| if rng.random::<f32>() < 0.1 { 1.0 } else { 0.0 })
+            .collect();
+        let labels: Vec<f32> = (0..rows * 12)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        (props, tacs, labels, vec![1.0f32; rows])
+    };
     let (t, b) = (50, 16);
     let mut s = student;
-    let props: Vec<f32> = (0..t * b * 270)
-        .map(|_| rng.random_range(-1.0..1.0))
-        .collect();
-    let tacs: Vec<f32> = (0..t * b * 442)
-        .map(|_| if rng.random::<f32>() < 0.1 { 1.0 } else { 0.0 })
-        .collect();
-    let labels: Vec<f32> = (0..t * b * 12)
-        .map(|_| rng.random_range(-1.0..1.0))
-        .collect();
-    let mask = vec![1.0f32; t * b];
+    let (props, tacs, labels, mask) = sequences(&mut rng, t * b);
     let mut opt = locotouch_policy::Adam::new(locotouch_policy::AdamConfig::adamw(5e-4), &s);
     let mut cache = StudentCache::default();
     let us = median_us(reps(3.0), || {
@@ -140,5 +144,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         opt.step(&mut s);
     });
     println!("student_train_t50_b16 {us:.1}");
+    // The distillation's batch: 8 whole 10 s episodes (500 steps), per training step.
+    let (t, b) = (500, 8);
+    let (props, tacs, labels, mask) = sequences(&mut rng, t * b);
+    let us = median_us(reps(1.0), || {
+        s.zero_grad();
+        s.forward(&props, &tacs, t, b, None, &mut cache, par)
+            .expect("shapes");
+        let (_, g) = masked_mse(cache.actions(), &labels, &mask, 12);
+        s.backward(&mut cache, &g, par).expect("shapes");
+        opt.step(&mut s);
+    });
+    println!("student_train_t500_b8_per_step {:.1}", us / (t * b) as f64);
     Ok(())
 }

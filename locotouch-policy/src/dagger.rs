@@ -1,12 +1,23 @@
 //! Behaviour cloning followed by DAgger, for a recurrent student distilled from a teacher.
 //!
-//! Iteration 0 lets the teacher act and records `bc_steps` steps; every later iteration lets
-//! the student act for `steps_per_iteration` steps. Every step is labelled with the teacher's
-//! action for the same state and appended to one buffer that is never cleared. The student is
-//! trained on whole episodes (padded, masked MSE) so that its GRU sees each episode from the
-//! start, exactly as it does when acting. The observation stored is exactly the one the
-//! student acted on (or would have acted on): any sensor delay the environment applies is in
-//! both, unlike the authors' collection code, which acts on undelayed maps.
+//! Iteration 0 lets the teacher act until `bc_steps` steps of completed episodes are
+//! recorded; every later iteration lets the student act until `steps_per_iteration` more are.
+//! Every step is labelled with the teacher's action for the same state and appended to one
+//! buffer that is never cleared. As in the authors' collection, only completed episodes
+//! (ended by a termination or a time-out) enter the buffer, each from its first step, so the
+//! student is trained on every episode with its memory started from zero exactly as it is
+//! when acting; an episode is never cut in two. Unlike the authors' (who reset every world at
+//! each iteration and lose the episodes in flight), the episodes still running when an
+//! iteration's budget is met go on into the next iteration, acted on from then by the newer
+//! student with its memory carried over ([`Dagger::collect_continuing`]): with 10 s episodes
+//! a reset would throw away about `worlds x 250` steps per iteration.
+//!
+//! The observation stored is exactly the one the student acted on (or would have acted on):
+//! any sensor delay the environment applies is in both, unlike the authors' collection code,
+//! which acts on undelayed maps. A binary tactile map (every value 0 or 1, as the paper's
+//! student sees it) is stored as bits, 1/32 of its `f32` size; any other map is stored as it
+//! is. A stored step then costs `4 * proprio_dim + tactile_dim / 8 + 4 * actions` bytes:
+//! 1,183 bytes at the paper's widths, 2.1 GB for the authors' 1.8 million steps.
 
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -46,8 +57,16 @@ pub trait DistillEnv {
     fn action_dim(&self) -> usize;
     /// Resets everything and writes the first observations.
     fn reset(&mut self, obs: &mut DistillObs) -> Result<()>;
-    /// Applies `actions`, writes the next observations and which environments finished.
-    fn step(&mut self, actions: &[f32], obs: &mut DistillObs, dones: &mut [bool]) -> Result<()>;
+    /// Applies `actions`, writes the next observations, which environments finished
+    /// (`dones`) and which of those ended in a termination rather than a time limit
+    /// (`terminated`, a subset of `dones`).
+    fn step(
+        &mut self,
+        actions: &[f32],
+        obs: &mut DistillObs,
+        dones: &mut [bool],
+        terminated: &mut [bool],
+    ) -> Result<()>;
 }
 
 /// The expert that labels states.
@@ -66,21 +85,28 @@ impl Teacher for ActorCritic {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DaggerConfig {
-    /// Teacher-driven steps of iteration 0 (behaviour cloning). Default 400,000.
+    /// Steps of completed teacher-driven episodes collected in iteration 0 (behaviour
+    /// cloning). Default 400,000.
     pub bc_steps: usize,
     /// DAgger iterations after it. Default 7.
     pub dagger_iterations: usize,
-    /// Student-driven steps per DAgger iteration. Default 200,000.
+    /// Steps of completed student-driven episodes collected per DAgger iteration.
+    /// Default 200,000.
     pub steps_per_iteration: usize,
     /// Passes over the whole buffer in iteration `i`: `epochs_base + epochs_per_iteration * i`.
     /// Default 20 + 5 i (the authors run 2000 + 500 i on a GPU).
     pub epochs_base: usize,
+    /// Passes in iteration 0 (behaviour cloning), where it differs from `epochs_base`.
+    /// Default none (`epochs_base`).
+    pub bc_epochs: Option<usize>,
     /// See `epochs_base`. Default 5.
     pub epochs_per_iteration: usize,
     /// Padded steps per training batch (episodes x longest length). Default 4000 (the authors
     /// use about 20,000 on a GPU).
     pub batch_steps: usize,
-    /// Episodes longer than this are cut into pieces of this length. Default 500.
+    /// The longest episode collection accepts, steps: an environment whose episode runs longer
+    /// is an error (its episodes must end, by a termination or a time limit). Default 1000
+    /// (20 s at 50 Hz; the distillation episodes last 500).
     pub max_episode_steps: usize,
     /// AdamW learning rate (constant). Default 5e-4.
     pub learning_rate: f32,
@@ -97,12 +123,130 @@ impl Default for DaggerConfig {
             dagger_iterations: 7,
             steps_per_iteration: 200_000,
             epochs_base: 20,
+            bc_epochs: None,
             epochs_per_iteration: 5,
             batch_steps: 4000,
-            max_episode_steps: 500,
+            max_episode_steps: 1000,
             learning_rate: 5e-4,
             weight_decay: 0.01,
             seed: 0,
+        }
+    }
+}
+
+/// The tactile inputs of one episode, time-major.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TactileFrames {
+    /// Every value so far 0 or 1: `bytes_per_step` bytes a step, bit `k % 8` of byte `k / 8`
+    /// is value `k`.
+    Bits {
+        /// Values per step.
+        width: usize,
+        /// The packed bits, `len * width.div_ceil(8)` bytes.
+        bytes: Vec<u8>,
+    },
+    /// Any other values, `[len, width]`.
+    Dense {
+        /// Values per step.
+        width: usize,
+        /// The values.
+        values: Vec<f32>,
+    },
+}
+
+impl Default for TactileFrames {
+    fn default() -> Self {
+        TactileFrames::Bits {
+            width: 0,
+            bytes: Vec::new(),
+        }
+    }
+}
+
+impl TactileFrames {
+    /// Empty frames of `width` values a step.
+    pub fn new(width: usize) -> Self {
+        TactileFrames::Bits {
+            width,
+            bytes: Vec::new(),
+        }
+    }
+
+    /// Values per step.
+    pub fn width(&self) -> usize {
+        match self {
+            TactileFrames::Bits { width, .. } | TactileFrames::Dense { width, .. } => *width,
+        }
+    }
+
+    /// Steps stored.
+    pub fn len(&self) -> usize {
+        match self {
+            TactileFrames::Bits { width, bytes } => {
+                bytes.len().checked_div(width.div_ceil(8)).unwrap_or(0)
+            }
+            TactileFrames::Dense { width, values } => values.len().checked_div(*width).unwrap_or(0),
+        }
+    }
+
+    /// No step stored.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Bytes of storage.
+    pub fn bytes(&self) -> usize {
+        match self {
+            TactileFrames::Bits { bytes, .. } => bytes.len(),
+            TactileFrames::Dense { values, .. } => 4 * values.len(),
+        }
+    }
+
+    /// Appends one step (`width` values); the first value other than 0 or 1 turns the
+    /// episode's storage dense.
+    pub fn push(&mut self, frame: &[f32]) -> Result<()> {
+        check_len("tactile frame", self.width(), frame.len())?;
+        if let TactileFrames::Bits { width, bytes } = self {
+            if frame.iter().all(|&v| v == 0.0 || v == 1.0) {
+                let start = bytes.len();
+                bytes.resize(start + width.div_ceil(8), 0);
+                for (k, &v) in frame.iter().enumerate() {
+                    if v == 1.0 {
+                        bytes[start + k / 8] |= 1 << (k % 8);
+                    }
+                }
+                return Ok(());
+            }
+            let steps = bytes.len().checked_div(width.div_ceil(8)).unwrap_or(0);
+            let mut values = vec![0.0f32; steps * *width];
+            for s in 0..steps {
+                Self::unpack(bytes, *width, s, &mut values[s * *width..(s + 1) * *width]);
+            }
+            *self = TactileFrames::Dense {
+                width: *width,
+                values,
+            };
+        }
+        if let TactileFrames::Dense { values, .. } = self {
+            values.extend_from_slice(frame);
+        }
+        Ok(())
+    }
+
+    fn unpack(bytes: &[u8], width: usize, step: usize, out: &mut [f32]) {
+        let row = &bytes[step * width.div_ceil(8)..(step + 1) * width.div_ceil(8)];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = f32::from((row[k / 8] >> (k % 8)) & 1);
+        }
+    }
+
+    /// Writes step `step` into `out` (`width` values).
+    pub fn write(&self, step: usize, out: &mut [f32]) {
+        match self {
+            TactileFrames::Bits { width, bytes } => Self::unpack(bytes, *width, step, out),
+            TactileFrames::Dense { width, values } => {
+                out.copy_from_slice(&values[step * width..(step + 1) * width]);
+            }
         }
     }
 }
@@ -114,10 +258,25 @@ pub struct Episode {
     pub len: usize,
     /// `[len, proprio_dim]`.
     pub proprio: Vec<f32>,
-    /// `[len, tactile_dim]`.
-    pub tactile: Vec<f32>,
+    /// `len` tactile frames.
+    pub tactile: TactileFrames,
     /// `[len, actions]` teacher actions.
     pub labels: Vec<f32>,
+}
+
+impl Episode {
+    /// An empty episode for tactile frames of `tactile_dim` values.
+    pub fn new(tactile_dim: usize) -> Self {
+        Self {
+            tactile: TactileFrames::new(tactile_dim),
+            ..Self::default()
+        }
+    }
+
+    /// Bytes of storage.
+    pub fn bytes(&self) -> usize {
+        4 * (self.proprio.len() + self.labels.len()) + self.tactile.bytes()
+    }
 }
 
 /// Figures of one DAgger iteration.
@@ -125,14 +284,40 @@ pub struct Episode {
 pub struct DaggerStats {
     /// Iteration (0 = behaviour cloning).
     pub iteration: usize,
-    /// Steps collected in this iteration.
+    /// Steps of completed episodes collected in this iteration (what entered the buffer).
     pub collected_steps: usize,
+    /// Environment steps taken in this iteration, the dropped unfinished episodes included.
+    pub env_steps: usize,
     /// Steps in the buffer.
     pub buffer_steps: usize,
     /// Mean squared difference between acting and teacher actions during collection.
     pub collection_mse: f32,
     /// Training loss of the last epoch (masked MSE).
     pub train_loss: f32,
+}
+
+/// What one collection gathered.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Collection {
+    /// Steps of the completed episodes added to the buffer.
+    pub completed_steps: usize,
+    /// Completed episodes added.
+    pub episodes: usize,
+    /// Of those, episodes that ended in a termination (not a time-out): the acting policy's
+    /// failures.
+    pub terminated: usize,
+    /// Environment steps taken, the dropped unfinished episodes included.
+    pub env_steps: usize,
+    /// Mean squared difference between the acting and the teacher actions over every step.
+    pub mse: f32,
+}
+
+/// Episodes in flight between collections: the environments' observations, each one's
+/// episode so far and the acting student's memory.
+struct InFlight {
+    obs: DistillObs,
+    current: Vec<Episode>,
+    runtime: StudentRuntime,
 }
 
 /// The trainer: the student, its optimiser and the aggregated buffer.
@@ -146,6 +331,10 @@ pub struct Dagger {
     /// Every episode recorded so far.
     pub buffer: Vec<Episode>,
     cache: StudentCache,
+    /// A training batch's proprioception, tactile maps, labels and mask (reused).
+    batch: [Vec<f32>; 4],
+    /// The episodes [`Dagger::collect_continuing`] left running.
+    in_flight: Option<InFlight>,
     par: Par,
 }
 
@@ -174,6 +363,8 @@ impl Dagger {
             optimizer,
             buffer: Vec::new(),
             cache: StudentCache::default(),
+            batch: Default::default(),
+            in_flight: None,
             par,
         })
     }
@@ -181,6 +372,19 @@ impl Dagger {
     /// Steps in the buffer.
     pub fn buffer_steps(&self) -> usize {
         self.buffer.iter().map(|e| e.len).sum()
+    }
+
+    /// Bytes the buffer holds.
+    pub fn buffer_bytes(&self) -> usize {
+        self.buffer.iter().map(Episode::bytes).sum()
+    }
+
+    /// Epochs of iteration `iteration`.
+    pub fn epochs(&self, iteration: usize) -> usize {
+        match (iteration, self.config.bc_epochs) {
+            (0, Some(e)) => e,
+            _ => self.config.epochs_base + self.config.epochs_per_iteration * iteration,
+        }
     }
 
     /// Runs behaviour cloning and every DAgger iteration; returns each iteration's figures.
@@ -197,17 +401,17 @@ impl Dagger {
             } else {
                 self.config.steps_per_iteration
             };
-            let mse = self.collect(env, teacher, steps, it > 0)?;
-            let epochs = self.config.epochs_base + self.config.epochs_per_iteration * it;
+            let got = self.collect_continuing(env, teacher, steps, it > 0)?;
             let mut loss = f32::NAN;
-            for e in 0..epochs {
+            for e in 0..self.epochs(it) {
                 loss = self.train_epoch((it * 1_000_003 + e) as u64)?;
             }
             let stats = DaggerStats {
                 iteration: it,
-                collected_steps: steps,
+                collected_steps: got.completed_steps,
+                env_steps: got.env_steps,
                 buffer_steps: self.buffer_steps(),
-                collection_mse: mse,
+                collection_mse: got.mse,
                 train_loss: loss,
             };
             on_iteration(&stats);
@@ -216,15 +420,52 @@ impl Dagger {
         Ok(all)
     }
 
-    /// Collects `steps` steps; the student acts when `student_acts`, else the teacher. Returns
-    /// the mean squared difference between the acting and the teacher actions.
+    /// Resets every environment and collects until the completed episodes hold at least
+    /// `steps` steps; the student acts when `student_acts`, else the teacher. The episodes
+    /// still running at the end are dropped (an evaluation-style collection; see
+    /// [`Dagger::collect_continuing`]).
     pub fn collect(
         &mut self,
         env: &mut dyn DistillEnv,
         teacher: &mut dyn Teacher,
         steps: usize,
         student_acts: bool,
-    ) -> Result<f32> {
+    ) -> Result<Collection> {
+        let mut state = self.fresh_collection(env)?;
+        self.collect_into(env, teacher, steps, student_acts, &mut state)
+    }
+
+    /// [`Dagger::collect`] that goes on where the last `collect_continuing` on the same `env`
+    /// stopped: the episodes still running then continue (acted on by the current student or
+    /// the teacher, the student's memory carried over) and enter the buffer whole when they
+    /// end, so that no environment step is thrown away between iterations. The first call
+    /// resets every environment. [`Dagger::run`] and the runner's DAgger use it.
+    pub fn collect_continuing(
+        &mut self,
+        env: &mut dyn DistillEnv,
+        teacher: &mut dyn Teacher,
+        steps: usize,
+        student_acts: bool,
+    ) -> Result<Collection> {
+        let mut state = match self.in_flight.take() {
+            Some(mut s) if s.current.len() == env.num_envs() => {
+                s.runtime.replace_student(self.student.clone())?;
+                s
+            }
+            _ => self.fresh_collection(env)?,
+        };
+        let got = self.collect_into(env, teacher, steps, student_acts, &mut state)?;
+        self.in_flight = Some(state);
+        Ok(got)
+    }
+
+    /// Forgets the episodes [`Dagger::collect_continuing`] left running (the next call resets
+    /// every environment).
+    pub fn drop_in_flight(&mut self) {
+        self.in_flight = None;
+    }
+
+    fn fresh_collection(&self, env: &mut dyn DistillEnv) -> Result<InFlight> {
         let n = env.num_envs();
         let (p, t, to, a) = (
             env.proprio_dim(),
@@ -242,24 +483,43 @@ impl Dagger {
             teacher: vec![0.0; n * to],
         };
         env.reset(&mut obs)?;
-        let mut runtime = StudentRuntime::new(self.student.clone(), n, self.par)?;
-        let mut current: Vec<Episode> = vec![Episode::default(); n];
+        Ok(InFlight {
+            obs,
+            current: vec![Episode::new(t); n],
+            runtime: StudentRuntime::new(self.student.clone(), n, self.par)?,
+        })
+    }
+
+    fn collect_into(
+        &mut self,
+        env: &mut dyn DistillEnv,
+        teacher: &mut dyn Teacher,
+        steps: usize,
+        student_acts: bool,
+        state: &mut InFlight,
+    ) -> Result<Collection> {
+        let n = env.num_envs();
+        let (p, t, a) = (env.proprio_dim(), env.tactile_dim(), env.action_dim());
+        let InFlight {
+            obs,
+            current,
+            runtime,
+        } = state;
         let mut labels = vec![0.0f32; n * a];
         let mut student_actions = vec![0.0f32; n * a];
         let mut dones = vec![false; n];
+        let mut terminated = vec![false; n];
         let (mut sq, mut count) = (0.0f64, 0usize);
-        let rounds = steps.div_ceil(n.max(1));
-        for _ in 0..rounds {
+        let mut got = Collection::default();
+        while got.completed_steps < steps {
             teacher.act(&obs.teacher, n, &mut labels)?;
-            if student_acts {
-                runtime.step(&obs.proprio, &obs.tactile, &mut student_actions)?;
-            }
-            for e in 0..n {
-                let ep = &mut current[e];
+            // The memory is advanced whoever acts, so that it is right when the student
+            // takes over an episode in flight.
+            runtime.step(&obs.proprio, &obs.tactile, &mut student_actions)?;
+            for (e, ep) in current.iter_mut().enumerate() {
                 ep.proprio
                     .extend_from_slice(&obs.proprio[e * p..(e + 1) * p]);
-                ep.tactile
-                    .extend_from_slice(&obs.tactile[e * t..(e + 1) * t]);
+                ep.tactile.push(&obs.tactile[e * t..(e + 1) * t])?;
                 ep.labels.extend_from_slice(&labels[e * a..(e + 1) * a]);
                 ep.len += 1;
             }
@@ -272,29 +532,40 @@ impl Dagger {
                 sq += f64::from((x - y) * (x - y));
             }
             count += labels.len();
-            env.step(acting, &mut obs, &mut dones)?;
+            env.step(acting, obs, &mut dones, &mut terminated)?;
+            got.env_steps += n;
             for e in 0..n {
-                if dones[e] || current[e].len >= self.config.max_episode_steps {
-                    self.buffer.push(std::mem::take(&mut current[e]));
-                    if dones[e] {
-                        runtime.reset_one(e);
-                    }
+                if dones[e] {
+                    got.completed_steps += current[e].len;
+                    got.episodes += 1;
+                    got.terminated += usize::from(terminated[e]);
+                    self.buffer
+                        .push(std::mem::replace(&mut current[e], Episode::new(t)));
+                    runtime.reset_one(e);
+                } else if current[e].len >= self.config.max_episode_steps {
+                    return Err(PolicyError::InvalidConfig {
+                        name: "max_episode_steps",
+                        value: self.config.max_episode_steps as f64,
+                        reason: "an environment's episode ran longer: its episodes must end",
+                    });
                 }
             }
         }
-        for ep in current.into_iter().filter(|e| e.len > 0) {
-            self.buffer.push(ep);
-        }
-        Ok((sq / count.max(1) as f64) as f32)
+        got.mse = (sq / count.max(1) as f64) as f32;
+        Ok(got)
     }
 
-    /// One pass over the buffer in shuffled batches of whole episodes; returns the mean loss.
+    /// One pass over the buffer in batches of whole episodes; returns the mean loss. The
+    /// episodes are shuffled, then bucketed by length (a stable sort, so equal lengths stay in
+    /// shuffled order) and packed into batches of similar lengths, which are visited in a
+    /// shuffled order: padding a 90-step episode to a 500-step one's length would otherwise
+    /// cost up to half the training time once the student's early failures are in the buffer.
     pub fn train_epoch(&mut self, shuffle_seed: u64) -> Result<f32> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.config.seed ^ shuffle_seed);
         let mut order: Vec<usize> = (0..self.buffer.len()).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
-            self.config.seed ^ shuffle_seed,
-        ));
-        let (mut total, mut batches) = (0.0f64, 0usize);
+        order.shuffle(&mut rng);
+        order.sort_by_key(|&i| self.buffer[i].len);
+        let mut batches: Vec<(usize, usize, usize)> = Vec::new();
         let mut start = 0;
         while start < order.len() {
             // Greedy packing: episodes while episodes x longest <= batch_steps (at least one).
@@ -308,11 +579,15 @@ impl Dagger {
                 longest = l;
                 end += 1;
             }
-            total += f64::from(self.train_batch(&order[start..end], longest)?);
-            batches += 1;
+            batches.push((start, end, longest));
             start = end;
         }
-        Ok((total / batches.max(1) as f64) as f32)
+        batches.shuffle(&mut rng);
+        let mut total = 0.0f64;
+        for &(start, end, longest) in &batches {
+            total += f64::from(self.train_batch(&order[start..end], longest)?);
+        }
+        Ok((total / batches.len().max(1) as f64) as f32)
     }
 
     fn train_batch(&mut self, episodes: &[usize], steps: usize) -> Result<f32> {
@@ -320,16 +595,23 @@ impl Dagger {
         let (p, t, a) = (sc.proprio_dim, sc.tactile_dim(), sc.actions);
         let b = episodes.len();
         let rows = steps * b;
-        let mut proprio = vec![0.0f32; rows * p];
-        let mut tactile = vec![0.0f32; rows * t];
-        let mut labels = vec![0.0f32; rows * a];
-        let mut mask = vec![0.0f32; rows];
+        // Reused between batches (a fresh allocation per batch costs page faults).
+        let [mut proprio, mut tactile, mut labels, mut mask] = std::mem::take(&mut self.batch);
+        for (v, len) in [
+            (&mut proprio, rows * p),
+            (&mut tactile, rows * t),
+            (&mut labels, rows * a),
+            (&mut mask, rows),
+        ] {
+            v.clear();
+            v.resize(len, 0.0);
+        }
         for (j, &ei) in episodes.iter().enumerate() {
             let ep = &self.buffer[ei];
             for s in 0..ep.len {
                 let r = s * b + j;
                 proprio[r * p..(r + 1) * p].copy_from_slice(&ep.proprio[s * p..(s + 1) * p]);
-                tactile[r * t..(r + 1) * t].copy_from_slice(&ep.tactile[s * t..(s + 1) * t]);
+                ep.tactile.write(s, &mut tactile[r * t..(r + 1) * t]);
                 labels[r * a..(r + 1) * a].copy_from_slice(&ep.labels[s * a..(s + 1) * a]);
                 mask[r] = 1.0;
             }
@@ -345,6 +627,7 @@ impl Dagger {
             self.par,
         )?;
         let (loss, grad) = masked_mse(self.cache.actions(), &labels, &mask, a);
+        self.batch = [proprio, tactile, labels, mask];
         if !loss.is_finite() {
             return Err(PolicyError::NonFinite {
                 what: "distillation loss",
@@ -462,7 +745,14 @@ impl DistillEnv for CueMemoryTask {
         }
         Ok(())
     }
-    fn step(&mut self, _actions: &[f32], obs: &mut DistillObs, dones: &mut [bool]) -> Result<()> {
+    fn step(
+        &mut self,
+        _actions: &[f32],
+        obs: &mut DistillObs,
+        dones: &mut [bool],
+        terminated: &mut [bool],
+    ) -> Result<()> {
+        terminated.fill(false);
         for (e, done) in dones.iter_mut().enumerate().take(self.envs) {
             self.t[e] += 1;
             *done = self.t[e] >= self.episode_len;
@@ -483,5 +773,164 @@ impl Teacher for CueOracle {
     fn act(&mut self, teacher_obs: &[f32], _batch: usize, actions: &mut [f32]) -> Result<()> {
         actions.copy_from_slice(teacher_obs);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::student::StudentConfig;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn tactile_frames_give_back_what_was_pushed(
+            width in 1usize..40,
+            frames in proptest::collection::vec(proptest::collection::vec(0u8..3, 40), 1..12),
+            dense_at in proptest::option::of(0usize..12),
+        ) {
+            let mut store = TactileFrames::new(width);
+            let mut pushed = Vec::new();
+            for (s, f) in frames.iter().enumerate() {
+                let mut frame: Vec<f32> = f[..width].iter().map(|&v| f32::from(v.min(1))).collect();
+                if dense_at == Some(s) {
+                    frame[0] = 0.25;
+                }
+                store.push(&frame).unwrap();
+                pushed.push(frame);
+            }
+            prop_assert_eq!(store.len(), pushed.len());
+            let dense = dense_at.is_some_and(|s| s < frames.len());
+            prop_assert_eq!(matches!(store, TactileFrames::Dense { .. }), dense);
+            let mut out = vec![0.0; width];
+            for (s, frame) in pushed.iter().enumerate() {
+                store.write(s, &mut out);
+                prop_assert_eq!(&out, frame);
+            }
+        }
+    }
+
+    #[test]
+    fn a_binary_map_is_stored_in_one_bit_per_value() {
+        let mut store = TactileFrames::new(442);
+        for s in 0..10 {
+            let frame: Vec<f32> = (0..442).map(|k| f32::from((k + s) % 3 == 0)).collect();
+            store.push(&frame).unwrap();
+        }
+        assert_eq!(store.bytes(), 10 * 56);
+        assert!(store.push(&[0.0; 10]).is_err());
+    }
+
+    /// Episodes of different lengths (environment `e` runs `3 + e` steps, the last one
+    /// terminated) that never end at the same time.
+    struct Staggered {
+        t: Vec<usize>,
+    }
+
+    impl DistillEnv for Staggered {
+        fn num_envs(&self) -> usize {
+            self.t.len()
+        }
+        fn proprio_dim(&self) -> usize {
+            1
+        }
+        fn tactile_dim(&self) -> usize {
+            2 * 11 * 11
+        }
+        fn teacher_obs_dim(&self) -> usize {
+            1
+        }
+        fn action_dim(&self) -> usize {
+            1
+        }
+        fn reset(&mut self, obs: &mut DistillObs) -> Result<()> {
+            self.t.fill(0);
+            obs.proprio.fill(0.0);
+            Ok(())
+        }
+        fn step(
+            &mut self,
+            _actions: &[f32],
+            obs: &mut DistillObs,
+            dones: &mut [bool],
+            terminated: &mut [bool],
+        ) -> Result<()> {
+            for e in 0..self.t.len() {
+                self.t[e] += 1;
+                dones[e] = self.t[e] >= 3 + e;
+                terminated[e] = dones[e] && e == self.t.len() - 1;
+                if dones[e] {
+                    self.t[e] = 0;
+                }
+                obs.proprio[e] = self.t[e] as f32;
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn only_whole_episodes_from_their_first_step_enter_the_buffer() {
+        let student = Student::new(StudentConfig {
+            proprio_dim: 1,
+            tactile_rows: 11,
+            tactile_cols: 11,
+            conv_channels: 2,
+            tactile_embedding: 4,
+            memory_hidden: 4,
+            encoder_hidden: vec![4],
+            encoder_out: 4,
+            backbone_hidden: vec![4],
+            actions: 1,
+            ..StudentConfig::default()
+        })
+        .unwrap();
+        let config = DaggerConfig {
+            max_episode_steps: 8,
+            ..DaggerConfig::default()
+        };
+        let mut dagger = Dagger::new(config, student, Par::Seq).unwrap();
+        let mut env = Staggered { t: vec![0; 3] };
+        let got = dagger.collect(&mut env, &mut CueOracle, 20, false).unwrap();
+        assert!(got.completed_steps >= 20);
+        assert_eq!(got.completed_steps, dagger.buffer_steps());
+        assert_eq!(got.episodes, dagger.buffer.len());
+        assert!(got.env_steps > got.completed_steps, "{got:?}");
+        for ep in &dagger.buffer {
+            // Every stored episode is one of the environment's whole episodes: it starts at
+            // the environment's step 0 and counts up to its length.
+            assert!((3..=5).contains(&ep.len), "{}", ep.len);
+            let steps: Vec<f32> = (0..ep.len).map(|s| s as f32).collect();
+            assert_eq!(ep.proprio, steps);
+        }
+        assert_eq!(
+            got.terminated,
+            dagger.buffer.iter().filter(|e| e.len == 5).count()
+        );
+        // Continuing collections lose no step: what the environments did is in the buffer or
+        // still in flight, and every stored episode is still whole.
+        dagger.buffer.clear();
+        let first = dagger
+            .collect_continuing(&mut env, &mut CueOracle, 7, false)
+            .unwrap();
+        let second = dagger
+            .collect_continuing(&mut env, &mut CueOracle, 7, true)
+            .unwrap();
+        let in_flight: usize = dagger
+            .in_flight
+            .as_ref()
+            .map_or(0, |f| f.current.iter().map(|e| e.len).sum());
+        assert_eq!(
+            first.env_steps + second.env_steps,
+            dagger.buffer_steps() + in_flight
+        );
+        for ep in &dagger.buffer {
+            let steps: Vec<f32> = (0..ep.len).map(|s| s as f32).collect();
+            assert_eq!(ep.proprio, steps);
+        }
+        dagger.drop_in_flight();
+        // An environment whose episodes outlast `max_episode_steps` is refused.
+        dagger.config.max_episode_steps = 4;
+        let err = dagger.collect(&mut env, &mut CueOracle, 20, false);
+        assert!(err.is_err());
     }
 }

@@ -21,32 +21,57 @@ pub enum Activation {
     Identity,
 }
 
-/// `exp(x) - 1` for `x <= 0` without a library call, so that the ELU loop vectorises:
-/// Cody-Waite range reduction `x = n ln 2 + r` and a degree-7 polynomial for `exp(r) - 1`
-/// (absolute error below 2e-7 on [-87, 0]; below -87 the result is -1).
+/// `exp(x) = 2^n exp(r)` for `x` in [-87, 88] without a library call, so that loops over it
+/// vectorise: Cody-Waite range reduction `x = n ln 2 + r` and a degree-7 polynomial for
+/// `exp(r) - 1` on |r| <= ln2 / 2. Returns `(2^n, exp(r) - 1)`.
 #[inline(always)]
-fn expm1_nonpositive(x: f32) -> f32 {
+fn exp_parts(x: f32) -> (f32, f32) {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
     const LN2_HI: f32 = 0.693_359_4;
     const LN2_LO: f32 = -2.121_944_4e-4;
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23: adding and subtracting rounds to an integer
-    let x = x.clamp(-87.0, 0.0);
     let t = x * LOG2E + ROUND;
     let n = t - ROUND;
     // The integer n sits in the low mantissa bits of t: integer arithmetic only, so the loop
     // vectorises (a float-to-int `as` conversion saturates and blocks that).
     let n_int = t.to_bits().wrapping_sub(ROUND.to_bits());
     let r = x - n * LN2_HI - n * LN2_LO;
-    // exp(r) - 1 = r + r^2/2 + ... + r^7/5040 on |r| <= ln2 / 2.
     let p = r
         * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0
                     + r * (1.0 / 24.0
                         + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-    let scale = f32::from_bits(n_int.wrapping_add(127) << 23);
+    (f32::from_bits(n_int.wrapping_add(127) << 23), p)
+}
+
+/// `exp(x) - 1` for `x <= 0` on [`exp_parts`] (absolute error below 2e-7 on [-87, 0]; below
+/// -87 the result is -1), so that the ELU loop vectorises.
+#[inline(always)]
+fn expm1_nonpositive(x: f32) -> f32 {
+    let (scale, p) = exp_parts(x.clamp(-87.0, 0.0));
     // exp(x) - 1 = 2^n (exp(r) - 1) + (2^n - 1).
     scale * p + (scale - 1.0)
+}
+
+/// `exp(x)` on [`exp_parts`], the input clamped to [-87, 88] so that the result is never 0 or
+/// infinite (relative error below 3e-7 there; NaN propagates).
+#[inline(always)]
+fn exp_clamped(x: f32) -> f32 {
+    let (scale, p) = exp_parts(x.clamp(-87.0, 88.0));
+    scale * p + scale
+}
+
+/// The logistic function `1 / (1 + exp(-x))` on [`exp_clamped`] (absolute error below 1e-7).
+#[inline(always)]
+fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + exp_clamped(-x))
+}
+
+/// `tanh(x) = 1 - 2 / (1 + exp(2x))` on [`exp_clamped`] (absolute error below 2e-7).
+#[inline(always)]
+fn tanh(x: f32) -> f32 {
+    1.0 - 2.0 / (1.0 + exp_clamped(2.0 * x))
 }
 
 impl Activation {
@@ -125,6 +150,29 @@ mod fast_math_tests {
         super::Activation::Elu.forward_inplace(&mut v);
         assert!(v[0].is_nan(), "ELU must propagate NaN");
         assert!((v[1] - (-1.0f32).exp_m1()).abs() < 1e-6 && v[2] == 2.0);
+    }
+
+    #[test]
+    fn exp_sigmoid_and_tanh_are_accurate_everywhere() {
+        let (mut exp_rel, mut sig_abs, mut tanh_abs) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..=400_000 {
+            let x = -100.0 + 200.0 * i as f64 / 400_000.0;
+            let xf = x as f32;
+            let xd = f64::from(xf);
+            if (-87.0..=88.0).contains(&xd) {
+                let e = f64::from(super::exp_clamped(xf));
+                exp_rel = exp_rel.max((e - xd.exp()).abs() / xd.exp());
+            }
+            let s = f64::from(super::sigmoid(xf));
+            sig_abs = sig_abs.max((s - 1.0 / (1.0 + (-xd).exp())).abs());
+            let t = f64::from(super::tanh(xf));
+            tanh_abs = tanh_abs.max((t - xd.tanh()).abs());
+        }
+        assert!(exp_rel < 3e-7, "exp relative error {exp_rel}");
+        assert!(sig_abs < 1e-7, "sigmoid absolute error {sig_abs}");
+        assert!(tanh_abs < 2.5e-7, "tanh absolute error {tanh_abs}");
+        assert!(super::sigmoid(f32::NAN).is_nan() && super::tanh(f32::NAN).is_nan());
+        assert_eq!((super::tanh(50.0), super::tanh(-50.0)), (1.0, -1.0));
     }
 }
 
@@ -523,11 +571,62 @@ pub struct GruStepCache {
 pub struct GruScratch {
     gi: Vec<f32>,
     gh: Vec<f32>,
+    gates: GruStepCache,
 }
 
-#[inline]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+/// The GRU cell's gates for `batch` rows of input and hidden projections `gi`, `gh`
+/// (`[batch, 3 hidden]`, biases included) and previous memory `h`: `h_new`, and r, z, n and
+/// the hidden part of n's pre-activation into `gates`.
+fn apply_gates(
+    hd: usize,
+    gi_all: &[f32],
+    gh_all: &[f32],
+    h: &[f32],
+    batch: usize,
+    h_new: &mut [f32],
+    gates: &mut GruStepCache,
+) {
+    let g = 3 * hd;
+    for v in [&mut gates.r, &mut gates.z, &mut gates.n, &mut gates.hn] {
+        v.resize(batch * hd, 0.0);
+    }
+    // Separate passes over contiguous rows, compiled for the CPU's widest vectors: the
+    // gates vectorise (no library call in them).
+    pulp::Arch::new().dispatch(
+        #[inline(always)]
+        || {
+            for b in 0..batch {
+                let gi = &gi_all[b * g..(b + 1) * g];
+                let gh = &gh_all[b * g..(b + 1) * g];
+                let rows = b * hd..(b + 1) * hd;
+                let r = &mut gates.r[rows.clone()];
+                for ((r, &a), &c) in r.iter_mut().zip(&gi[..hd]).zip(&gh[..hd]) {
+                    *r = sigmoid(a + c);
+                }
+                let z = &mut gates.z[rows.clone()];
+                for ((z, &a), &c) in z.iter_mut().zip(&gi[hd..2 * hd]).zip(&gh[hd..2 * hd]) {
+                    *z = sigmoid(a + c);
+                }
+                let hn = &mut gates.hn[rows.clone()];
+                hn.copy_from_slice(&gh[2 * hd..]);
+                let n = &mut gates.n[rows.clone()];
+                for (((n, &a), &hn), &r) in
+                    n.iter_mut().zip(&gi[2 * hd..]).zip(hn.iter()).zip(r.iter())
+                {
+                    *n = tanh(a + r * hn);
+                }
+                let out = &mut h_new[rows.clone()];
+                for (((o, &n), &z), &h) in out
+                    .iter_mut()
+                    .zip(n.iter())
+                    .zip(z.iter())
+                    .zip(&h[rows.clone()])
+                {
+                    *o = (1.0 - z) * n + z * h;
+                }
+            }
+        },
+    );
 }
 
 impl Gru {
@@ -608,33 +707,90 @@ impl Gru {
             true,
             par,
         );
-        let mut store = cache;
-        if let Some(c) = store.as_deref_mut() {
-            c.x.clear();
-            c.x.extend_from_slice(x);
-            c.h.clear();
-            c.h.extend_from_slice(h);
-            for v in [&mut c.r, &mut c.z, &mut c.n, &mut c.hn] {
-                v.resize(batch * hd, 0.0);
+        let gates = match cache {
+            Some(c) => {
+                c.x.clear();
+                c.x.extend_from_slice(x);
+                c.h.clear();
+                c.h.extend_from_slice(h);
+                c
             }
+            None => &mut scratch.gates,
+        };
+        apply_gates(hd, &scratch.gi, &scratch.gh, h, batch, h_new, gates);
+    }
+
+    /// Forward over a whole time-major sequence: `x_all [steps * batch, inputs]` from memory
+    /// `h0 [batch, hidden]`, every step's output into `hidden_all [steps * batch, hidden]`,
+    /// and what [`Gru::sequence_backward`] needs into `caches` (one per step; their `x` is left
+    /// empty: the backward takes `x_all`). The same result as [`Gru::step`] step by step, with
+    /// the input projection one matrix product over every step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sequence_forward(
+        &self,
+        x_all: &[f32],
+        h0: &[f32],
+        steps: usize,
+        batch: usize,
+        hidden_all: &mut [f32],
+        caches: &mut [GruStepCache],
+        scratch: &mut GruScratch,
+        par: Par,
+    ) {
+        let (i, hd) = (self.inputs(), self.hidden());
+        let g = 3 * hd;
+        let rows = steps * batch;
+        scratch.gi.resize(rows * g, 0.0);
+        for row in scratch.gi.chunks_exact_mut(g) {
+            row.copy_from_slice(&self.bias_ih.value);
         }
-        for b in 0..batch {
-            let gi = &scratch.gi[b * g..(b + 1) * g];
-            let gh = &scratch.gh[b * g..(b + 1) * g];
-            for j in 0..hd {
-                let r = sigmoid(gi[j] + gh[j]);
-                let z = sigmoid(gi[hd + j] + gh[hd + j]);
-                let hn = gh[2 * hd + j];
-                let n = (gi[2 * hd + j] + r * hn).tanh();
-                let idx = b * hd + j;
-                h_new[idx] = (1.0 - z) * n + z * h[idx];
-                if let Some(c) = store.as_deref_mut() {
-                    c.r[idx] = r;
-                    c.z[idx] = z;
-                    c.n[idx] = n;
-                    c.hn[idx] = hn;
-                }
+        gemm(
+            &mut scratch.gi,
+            rows,
+            g,
+            i,
+            x_all,
+            false,
+            &self.weight_ih.value,
+            true,
+            true,
+            par,
+        );
+        scratch.gh.resize(batch * g, 0.0);
+        for (t, cache) in caches.iter_mut().enumerate().take(steps) {
+            let (before, after) = hidden_all.split_at_mut(t * batch * hd);
+            let prev: &[f32] = if t == 0 {
+                h0
+            } else {
+                &before[(t - 1) * batch * hd..]
+            };
+            for row in scratch.gh.chunks_exact_mut(g) {
+                row.copy_from_slice(&self.bias_hh.value);
             }
+            gemm(
+                &mut scratch.gh,
+                batch,
+                g,
+                hd,
+                prev,
+                false,
+                &self.weight_hh.value,
+                true,
+                true,
+                par,
+            );
+            cache.x.clear();
+            cache.h.clear();
+            cache.h.extend_from_slice(prev);
+            apply_gates(
+                hd,
+                &scratch.gi[t * batch * g..(t + 1) * batch * g],
+                &scratch.gh,
+                prev,
+                batch,
+                &mut after[..batch * hd],
+                cache,
+            );
         }
     }
 
@@ -738,6 +894,144 @@ impl Gru {
     }
 }
 
+/// Scratch buffers of [`Gru::sequence_backward`], reused across calls.
+#[derive(Debug, Clone, Default)]
+pub struct GruSequenceScratch {
+    dgi: Vec<f32>,
+    dgh: Vec<f32>,
+    h_prev: Vec<f32>,
+    dh: Vec<f32>,
+    carry: Vec<f32>,
+}
+
+impl Gru {
+    /// Backward through a whole time-major sequence of [`Gru::step`]s (`caches[t]` from step
+    /// `t`, inputs `x_all [steps * batch, inputs]`), given the gradient of every step's output
+    /// `d_out [steps * batch, hidden]`: accumulates the parameter gradients and writes
+    /// `dx_all`. The same result as [`Gru::step_backward`] step by step from the last, but the
+    /// weight gradients and the input gradient are one matrix product each over every step
+    /// (the recurrence keeps one small product per step).
+    #[allow(clippy::too_many_arguments)]
+    pub fn sequence_backward(
+        &mut self,
+        caches: &[GruStepCache],
+        x_all: &[f32],
+        d_out: &[f32],
+        batch: usize,
+        dx_all: &mut [f32],
+        scratch: &mut GruSequenceScratch,
+        par: Par,
+    ) {
+        let (i, hd) = (self.inputs(), self.hidden());
+        let g = 3 * hd;
+        let steps = caches.len();
+        let rows = steps * batch;
+        scratch.dgi.resize(rows * g, 0.0);
+        scratch.dgh.resize(rows * g, 0.0);
+        scratch.h_prev.resize(rows * hd, 0.0);
+        scratch.dh.resize(batch * hd, 0.0);
+        scratch.carry.clear();
+        scratch.carry.resize(batch * hd, 0.0);
+        let GruSequenceScratch {
+            dgi,
+            dgh,
+            h_prev,
+            dh,
+            carry,
+        } = scratch;
+        for t in (0..steps).rev() {
+            let c = &caches[t];
+            let span = t * batch * hd..(t + 1) * batch * hd;
+            h_prev[span.clone()].copy_from_slice(&c.h);
+            for ((d, &a), &b) in dh.iter_mut().zip(&d_out[span]).zip(carry.iter()) {
+                *d = a + b;
+            }
+            let (gi_t, gh_t) = (
+                &mut dgi[t * batch * g..(t + 1) * batch * g],
+                &mut dgh[t * batch * g..(t + 1) * batch * g],
+            );
+            for b in 0..batch {
+                for j in 0..hd {
+                    let idx = b * hd + j;
+                    let (r, z, n, hn) = (c.r[idx], c.z[idx], c.n[idx], c.hn[idx]);
+                    let d = dh[idx];
+                    let dn_pre = d * (1.0 - z) * (1.0 - n * n);
+                    let dz_pre = d * (c.h[idx] - n) * z * (1.0 - z);
+                    let dr_pre = dn_pre * hn * r * (1.0 - r);
+                    carry[idx] = d * z;
+                    let (gi, gh) = (&mut gi_t[b * g..(b + 1) * g], &mut gh_t[b * g..(b + 1) * g]);
+                    gi[j] = dr_pre;
+                    gi[hd + j] = dz_pre;
+                    gi[2 * hd + j] = dn_pre;
+                    gh[j] = dr_pre;
+                    gh[hd + j] = dz_pre;
+                    gh[2 * hd + j] = dn_pre * r;
+                }
+            }
+            gemm(
+                carry,
+                batch,
+                hd,
+                g,
+                gh_t,
+                false,
+                &self.weight_hh.value,
+                false,
+                true,
+                par,
+            );
+        }
+        gemm(
+            &mut self.weight_ih.grad,
+            g,
+            i,
+            rows,
+            dgi,
+            true,
+            x_all,
+            false,
+            true,
+            par,
+        );
+        gemm(
+            &mut self.weight_hh.grad,
+            g,
+            hd,
+            rows,
+            dgh,
+            true,
+            h_prev,
+            false,
+            true,
+            par,
+        );
+        for (row_i, row_h) in dgi.chunks_exact(g).zip(dgh.chunks_exact(g)) {
+            for ((bi, bh), (&a, &b)) in self
+                .bias_ih
+                .grad
+                .iter_mut()
+                .zip(self.bias_hh.grad.iter_mut())
+                .zip(row_i.iter().zip(row_h))
+            {
+                *bi += a;
+                *bh += b;
+            }
+        }
+        gemm(
+            dx_all,
+            rows,
+            i,
+            g,
+            dgi,
+            false,
+            &self.weight_ih.value,
+            false,
+            false,
+            par,
+        );
+    }
+}
+
 impl Module for Gru {
     fn visit(&self, f: &mut dyn FnMut(&Param)) {
         f(&self.weight_ih);
@@ -750,5 +1044,82 @@ impl Module for Gru {
         f(&mut self.weight_hh);
         f(&mut self.bias_ih);
         f(&mut self.bias_hh);
+    }
+}
+
+#[cfg(test)]
+mod gru_tests {
+    use super::*;
+    use crate::param::Module;
+    use rand::SeedableRng;
+
+    #[test]
+    fn the_sequence_backward_is_the_step_by_step_backward() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let (inputs, hidden, steps, batch) = (5, 7, 6, 3);
+        let gru = Gru::new("g", inputs, hidden, &mut rng);
+        let x: Vec<f32> = (0..steps * batch * inputs)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let d_out: Vec<f32> = (0..steps * batch * hidden)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let mut caches = vec![GruStepCache::default(); steps];
+        let mut scratch = GruScratch::default();
+        let mut h = vec![0.0f32; batch * hidden];
+        for (t, cache) in caches.iter_mut().enumerate() {
+            let mut next = vec![0.0; batch * hidden];
+            let xt = &x[t * batch * inputs..(t + 1) * batch * inputs];
+            gru.step(
+                xt,
+                &h,
+                batch,
+                &mut next,
+                &mut scratch,
+                Some(cache),
+                Par::Seq,
+            );
+            h = next;
+        }
+        // Step by step, from the last step.
+        let mut a = gru.clone();
+        a.zero_grad();
+        let mut dx_a = vec![0.0f32; steps * batch * inputs];
+        let mut carry = vec![0.0f32; batch * hidden];
+        for t in (0..steps).rev() {
+            let dh: Vec<f32> = d_out[t * batch * hidden..(t + 1) * batch * hidden]
+                .iter()
+                .zip(&carry)
+                .map(|(a, b)| a + b)
+                .collect();
+            let mut prev = vec![0.0f32; batch * hidden];
+            let dx = &mut dx_a[t * batch * inputs..(t + 1) * batch * inputs];
+            a.step_backward(
+                &caches[t],
+                &dh,
+                batch,
+                Some(dx),
+                &mut prev,
+                &mut scratch,
+                Par::Seq,
+            );
+            carry = prev;
+        }
+        let mut b = gru.clone();
+        b.zero_grad();
+        let mut dx_b = vec![0.0f32; steps * batch * inputs];
+        let mut seq = GruSequenceScratch::default();
+        b.sequence_backward(&caches, &x, &d_out, batch, &mut dx_b, &mut seq, Par::Seq);
+        let close = |p: &[f32], q: &[f32]| {
+            p.iter()
+                .zip(q)
+                .all(|(p, q)| (p - q).abs() <= 1e-5 * p.abs().max(1.0))
+        };
+        assert!(close(&dx_a, &dx_b));
+        let (mut ga, mut gb) = (Vec::new(), Vec::new());
+        a.visit(&mut |p| ga.extend_from_slice(&p.grad));
+        b.visit(&mut |p| gb.extend_from_slice(&p.grad));
+        assert!(close(&ga, &gb));
+        assert!(ga.iter().any(|g| *g != 0.0));
     }
 }

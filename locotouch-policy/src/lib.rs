@@ -40,13 +40,15 @@ mod tensor;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig};
 pub use dagger::{
-    CueMemoryTask, CueOracle, Dagger, DaggerConfig, DaggerStats, DistillEnv, DistillObs, Episode,
-    Teacher, masked_mse,
+    Collection, CueMemoryTask, CueOracle, Dagger, DaggerConfig, DaggerStats, DistillEnv,
+    DistillObs, Episode, TactileFrames, Teacher, masked_mse,
 };
 pub use distributions::{GaussianHead, kl_divergence, standard_normal};
 pub use env::{Pendulum, StepBuffers, VecEnv};
 pub use error::{PolicyError, Result};
-pub use layers::{Activation, Conv2d, Gru, GruScratch, GruStepCache, Linear, MaxPool2d};
+pub use layers::{
+    Activation, Conv2d, Gru, GruScratch, GruSequenceScratch, GruStepCache, Linear, MaxPool2d,
+};
 pub use mlp::{Mlp, MlpCache};
 pub use optim::{Adam, AdamConfig};
 pub use param::{Module, Param};

@@ -98,3 +98,76 @@ fn panel<'a>(
     c.draw_series(LineSeries::new(pts, color.stroke_width(2)))?;
     Ok(())
 }
+
+/// Named curves on one chart (several runs' figure against their samples, say), with a
+/// legend, as a PNG of `size` pixels.
+pub fn curves(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[(String, Vec<(f64, f64)>)],
+    size: (u32, u32),
+) -> Result<()> {
+    ensure_font();
+    let finite = series
+        .iter()
+        .flat_map(|s| s.1.iter())
+        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let (x_lo, x_hi, y_lo, y_hi) = finite.fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |(a, b, c, d), p| (a.min(p.0), b.max(p.0), c.min(p.1), d.max(p.1)),
+    );
+    if !x_lo.is_finite() {
+        return Err(plot_err(path, "no finite point to draw"));
+    }
+    let pad = 0.05 * (y_hi - y_lo).abs().max(1e-9);
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let draw = || -> PlotResult<'_> {
+        root.fill(&WHITE)?;
+        let mut c = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(
+                x_lo.min(0.0)..x_hi.max(x_lo + 1e-9),
+                (y_lo - pad)..(y_hi + pad),
+            )?;
+        c.configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .label_style(("sans-serif", 13))
+            .draw()?;
+        for (k, (name, pts)) in series.iter().enumerate() {
+            const COLORS: [RGBColor; 6] = [
+                RGBColor(31, 119, 180),
+                RGBColor(214, 39, 40),
+                RGBColor(44, 160, 44),
+                RGBColor(0, 0, 0),
+                RGBColor(255, 127, 14),
+                RGBColor(148, 103, 189),
+            ];
+            let color = COLORS[k % COLORS.len()].to_rgba();
+            c.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))?
+                .label(name.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+        }
+        c.configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| plot_err(path, e))
+}

@@ -656,21 +656,46 @@ impl<Env: DistillEnv, T: Teacher> Algorithm for DaggerTrainer<Env, T> {
         } else {
             cfg.steps_per_iteration
         };
-        let mse = self
-            .dagger
-            .collect(&mut self.env, &mut self.teacher, steps, iteration > 0)?;
-        let epochs = cfg.epochs_base + cfg.epochs_per_iteration * iteration;
+        let started = Instant::now();
+        let got = self.dagger.collect_continuing(
+            &mut self.env,
+            &mut self.teacher,
+            steps,
+            iteration > 0,
+        )?;
+        let collect_s = started.elapsed().as_secs_f64();
+        let epochs = self.dagger.epochs(iteration);
+        let started = Instant::now();
         let mut loss = f64::NAN;
         for e in 0..epochs {
             loss = f64::from(self.dagger.train_epoch(seed ^ e as u64)?);
         }
+        let train_s = started.elapsed().as_secs_f64();
+        let buffer = self.dagger.buffer_steps();
         Ok(Iteration {
-            steps: steps as u64,
+            steps: got.env_steps as u64,
             figures: vec![
                 ("train_loss".into(), loss),
-                ("collection_mse".into(), f64::from(mse)),
-                ("buffer_steps".into(), self.dagger.buffer_steps() as f64),
+                ("collection_mse".into(), f64::from(got.mse)),
+                ("collected_steps".into(), got.completed_steps as f64),
+                ("episodes".into(), got.episodes as f64),
+                (
+                    "terminated_share".into(),
+                    got.terminated as f64 / got.episodes.max(1) as f64,
+                ),
+                (
+                    "mean_episode_steps".into(),
+                    got.completed_steps as f64 / got.episodes.max(1) as f64,
+                ),
+                ("buffer_steps".into(), buffer as f64),
+                ("buffer_mb".into(), self.dagger.buffer_bytes() as f64 / 1e6),
                 ("epochs".into(), epochs as f64),
+                ("collect_s".into(), collect_s),
+                ("train_s".into(), train_s),
+                (
+                    "train_us_per_step".into(),
+                    1e6 * train_s / (epochs * buffer).max(1) as f64,
+                ),
             ],
         })
     }

@@ -11,7 +11,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PolicyError, Result, check_len};
-use crate::layers::{Activation, Conv2d, Gru, GruScratch, GruStepCache, Linear, MaxPool2d};
+use crate::layers::{
+    Activation, Conv2d, Gru, GruScratch, GruSequenceScratch, GruStepCache, Linear, MaxPool2d,
+};
 use crate::mlp::{Mlp, MlpCache};
 use crate::param::{Module, Param};
 use crate::tensor::{Par, ensure_len};
@@ -157,6 +159,8 @@ pub struct StudentCache {
     hidden: Vec<f32>,
     gru_steps: Vec<GruStepCache>,
     gru_scratch: GruScratch,
+    gru_backward: GruSequenceScratch,
+    dcols: Vec<f32>,
     encoder: MlpCache,
     backbone_in: Vec<f32>,
     backbone: MlpCache,
@@ -165,8 +169,6 @@ pub struct StudentCache {
     // backward scratch
     d_in: Vec<f32>,
     d_hidden: Vec<f32>,
-    dh: Vec<f32>,
-    dh_prev: Vec<f32>,
     d_proj: Vec<f32>,
     d_flat: Vec<f32>,
     d_a: Vec<f32>,
@@ -307,30 +309,24 @@ impl Student {
         match (&self.gru, &self.ff) {
             (Some(gru), _) => {
                 cache.gru_steps.resize_with(steps, GruStepCache::default);
-                let e = cfg.tactile_embedding;
-                if h0.is_none() {
-                    cache.tmp.clear();
-                    cache.tmp.resize(batch * hd, 0.0);
-                }
-                for t in 0..steps {
-                    let (before, after) = cache.hidden.split_at_mut(t * batch * hd);
-                    let prev: &[f32] = match (t, h0) {
-                        (0, Some(h)) => h,
-                        (0, None) => &cache.tmp,
-                        _ => &before[(t - 1) * batch * hd..],
-                    };
-                    let x = &cache.proj_out[t * batch * e..(t + 1) * batch * e];
-                    let out = &mut after[..batch * hd];
-                    gru.step(
-                        x,
-                        prev,
-                        batch,
-                        out,
-                        &mut cache.gru_scratch,
-                        Some(&mut cache.gru_steps[t]),
-                        par,
-                    );
-                }
+                let h0 = match h0 {
+                    Some(h) => h,
+                    None => {
+                        cache.tmp.clear();
+                        cache.tmp.resize(batch * hd, 0.0);
+                        &cache.tmp
+                    }
+                };
+                gru.sequence_forward(
+                    &cache.proj_out,
+                    h0,
+                    steps,
+                    batch,
+                    &mut cache.hidden[..rows * hd],
+                    &mut cache.gru_steps[..steps],
+                    &mut cache.gru_scratch,
+                    par,
+                );
             }
             (None, Some(ff)) => {
                 ff.forward(&cache.proj_out, rows, &mut cache.hidden, par);
@@ -444,28 +440,15 @@ impl Student {
         ensure_len(&mut cache.d_proj, rows * e);
         match (&mut self.gru, &mut self.ff) {
             (Some(gru), _) => {
-                ensure_len(&mut cache.dh, batch * hd);
-                ensure_len(&mut cache.dh_prev, batch * hd);
-                cache.dh_prev.fill(0.0);
-                for t in (0..steps).rev() {
-                    for (d, (&a, &b)) in cache.dh.iter_mut().zip(
-                        cache.d_hidden[t * batch * hd..(t + 1) * batch * hd]
-                            .iter()
-                            .zip(&cache.dh_prev),
-                    ) {
-                        *d = a + b;
-                    }
-                    let dx = &mut cache.d_proj[t * batch * e..(t + 1) * batch * e];
-                    gru.step_backward(
-                        &cache.gru_steps[t],
-                        &cache.dh,
-                        batch,
-                        Some(dx),
-                        &mut cache.dh_prev,
-                        &mut cache.gru_scratch,
-                        par,
-                    );
-                }
+                gru.sequence_backward(
+                    &cache.gru_steps[..steps],
+                    &cache.proj_out,
+                    &cache.d_hidden,
+                    batch,
+                    &mut cache.d_proj,
+                    &mut cache.gru_backward,
+                    par,
+                );
             }
             (None, Some(ff)) => {
                 let mut dz = std::mem::take(&mut cache.d_b);
@@ -492,7 +475,7 @@ impl Student {
         Activation::Relu.backward_from_output(&cache.out3, &cache.d_flat, &mut dz);
         let mut d2 = std::mem::take(&mut cache.tmp2);
         ensure_len(&mut d2, rows * c * h2 * w2);
-        let mut dcols = Vec::new();
+        let mut dcols = std::mem::take(&mut cache.dcols);
         self.conv3.backward(
             &cache.cols3,
             &dz,
@@ -537,6 +520,7 @@ impl Student {
         cache.d_hidden = dpool_in;
         cache.tmp2 = d2;
         cache.d_b = dz;
+        cache.dcols = dcols;
         Ok(())
     }
 }
@@ -605,6 +589,20 @@ impl StudentRuntime {
         rt.step(&zeros_p, &zeros_t, &mut out)?;
         rt.reset();
         Ok(rt)
+    }
+
+    /// Swaps in new weights of the same shape (a student trained further), keeping every
+    /// robot's memory.
+    pub fn replace_student(&mut self, student: Student) -> Result<()> {
+        if student.config != self.student.config {
+            return Err(PolicyError::InvalidConfig {
+                name: "student",
+                value: student.config.memory_hidden as f64,
+                reason: "the runtime's new student must have the same shape",
+            });
+        }
+        self.student = student;
+        Ok(())
     }
 
     /// Zeroes the memory of every robot (when policy mode starts, or an episode ends).

@@ -35,9 +35,10 @@ fn distil(memory: Memory) -> (f32, f32) {
         dagger_iterations: 2,
         steps_per_iteration: 1000,
         epochs_base: 40,
+        bc_epochs: None,
         epochs_per_iteration: 10,
         batch_steps: 400,
-        max_episode_steps: 500,
+        max_episode_steps: 10,
         learning_rate: 3e-3,
         weight_decay: 0.0,
         seed: 1,
@@ -51,10 +52,11 @@ fn distil(memory: Memory) -> (f32, f32) {
     assert_eq!(stats[2].buffer_steps, 4000);
     // Fresh evaluation with the student acting from a reset memory.
     let mut eval = CueMemoryTask::new(50, 10, 17, 13, 99);
-    let mse = dagger
+    let got = dagger
         .collect(&mut eval, &mut CueOracle, 1000, true)
         .unwrap();
-    (stats.last().unwrap().train_loss, mse)
+    assert_eq!((got.completed_steps, got.episodes), (1000, 100));
+    (stats.last().unwrap().train_loss, got.mse)
 }
 
 #[test]

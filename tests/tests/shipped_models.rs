@@ -5,7 +5,10 @@
 
 use std::path::PathBuf;
 
-use locotouch_env::training::{EvalConfig, MeanAction, TrainRecipe, evaluate, load_actor_critic};
+use locotouch_env::distill::{DistillRecipe, StudentPolicy, load_student};
+use locotouch_env::training::{
+    EvalConfig, MeanAction, SuccessTable, TrainRecipe, evaluate, load_actor_critic,
+};
 use locotouch_policy::Threads;
 
 fn model_dir(name: &str) -> PathBuf {
@@ -19,33 +22,68 @@ fn model_dir(name: &str) -> PathBuf {
 /// measured on 1,000 each (100 / 100 / 83.6 / 74.4 %, models/teacher/eval_teacher.json).
 const TEACHER_FLOOR_PCT: [f64; 4] = [90.0, 90.0, 55.0, 45.0];
 
-#[test]
-fn the_shipped_teacher_keeps_the_cylinder_on_its_back() {
-    let dir = model_dir("teacher");
-    let recipe = TrainRecipe::load(&dir).unwrap();
-    let mut net = load_actor_critic(&recipe, &dir.join("ppo_last.safetensors")).unwrap();
-    let eval = EvalConfig {
-        trajectories: 24,
-        worlds: 24,
+/// The same for the warm-started teacher (100 / 100 / 99.9 / 99.3 % on 1,000 each,
+/// models/teacher_warm/eval_teacher_1000.json): two failures in 24 still pass.
+const TEACHER_WARM_FLOOR_PCT: [f64; 4] = [90.0, 90.0, 90.0, 90.0];
+
+/// The protocol on 24 trajectories per task (seed 777), the policy's own environment.
+fn eval_config(trajectories: usize) -> EvalConfig {
+    EvalConfig {
+        trajectories,
+        worlds: trajectories,
         seed: 777,
         ..EvalConfig::default()
-    };
-    let mut policy = MeanAction {
-        net: &mut net,
-        threads: Threads::Single,
-    };
-    let table = evaluate(&recipe.env, &mut policy, &eval).unwrap();
+    }
+}
+
+fn assert_floor(name: &str, table: &SuccessTable, floor: [f64; 4]) {
     let row = table.row();
-    for (k, name) in ["B-5s", "B-10s", "T-5s", "T-10s"].iter().enumerate() {
+    for (k, column) in ["B-5s", "B-10s", "T-5s", "T-10s"].iter().enumerate() {
         assert!(
-            row[k] >= TEACHER_FLOOR_PCT[k],
-            "{name}: {:.1} % < floor {:.1} % (table {row:?}, failures B {:?} T {:?})",
+            row[k] >= floor[k],
+            "{name} {column}: {:.1} % < floor {:.1} % (table {row:?}, failures B {:?} T {:?})",
             row[k],
-            TEACHER_FLOOR_PCT[k],
+            floor[k],
             table.balance.failures,
             table.transport.failures
         );
     }
+}
+
+fn assert_success_floor(name: &str, floor: [f64; 4]) {
+    let dir = model_dir(name);
+    let recipe = TrainRecipe::load(&dir).unwrap();
+    let mut net = load_actor_critic(&recipe, &dir.join("ppo_last.safetensors")).unwrap();
+    let mut policy = MeanAction {
+        net: &mut net,
+        threads: Threads::Single,
+    };
+    let table = evaluate(&recipe.env, &mut policy, &eval_config(24)).unwrap();
+    assert_floor(name, &table, floor);
+}
+
+#[test]
+fn the_shipped_teacher_keeps_the_cylinder_on_its_back() {
+    assert_success_floor("teacher", TEACHER_FLOOR_PCT);
+}
+
+#[test]
+fn the_warm_started_teacher_carries_the_cylinder_under_its_commands() {
+    assert_success_floor("teacher_warm", TEACHER_WARM_FLOOR_PCT);
+}
+
+/// Success floors of the shipped student for 24 trajectories per task, a margin below what it
+/// measured on 500 each (100 / 99.8 / 98.2 / 96.6 %, models/student/eval_student.json).
+const STUDENT_FLOOR_PCT: [f64; 4] = [90.0, 90.0, 85.0, 85.0];
+
+#[test]
+fn the_shipped_student_carries_the_cylinder_by_touch() {
+    let dir = model_dir("student");
+    let recipe = DistillRecipe::load(&dir).unwrap();
+    let student = load_student(&recipe, &dir.join("student.safetensors")).unwrap();
+    let mut policy = StudentPolicy::new(student, recipe.distill_env.tactile, Threads::Single);
+    let table = evaluate(&recipe.env, &mut policy, &eval_config(24)).unwrap();
+    assert_floor("student", &table, STUDENT_FLOOR_PCT);
 }
 
 /// Drives a shipped policy with one fixed command for 6 s (the first 2 s ignored) and returns
