@@ -126,15 +126,19 @@ fn operator(
     })
 }
 
+/// The operator holding the D-pad button `b`, sticks released.
+fn press(b: Button) -> OperatorInput {
+    OperatorInput {
+        dpad: Some(b),
+        ..OperatorInput::default()
+    }
+}
+
 /// The simulated robot's operator: stand up at 0.5 s, zero-command policy once standing, the
 /// policy a second later, the left stick half forward, released, then lie down before the end.
 fn sim_script(seconds: f64, stand_s: f64) -> ScriptedOperator {
     // Without a length the script lies the robot down at 12 s (and the run then ends).
     let end = if seconds > 0.0 { seconds } else { 12.0 };
-    let press = |b| OperatorInput {
-        dpad: Some(b),
-        ..OperatorInput::default()
-    };
     let idle = OperatorInput::default();
     let zero_policy_at = 0.5 + stand_s + 0.5;
     let walk_from = zero_policy_at + 1.5;
@@ -174,10 +178,6 @@ fn stick_for(value: f32, max: f32) -> f32 {
 /// (90 degrees), standing still for 2 s, and lying down. Ends with the lie-down (`--seconds 0`).
 fn transport_script(stand_s: f64) -> ScriptedOperator {
     let max = locotouch_go1::OperatorConfig::default().max_command;
-    let press = |b| OperatorInput {
-        dpad: Some(b),
-        ..OperatorInput::default()
-    };
     let idle = OperatorInput::default();
     let zero_policy_at = 0.5 + stand_s + 0.5;
     let policy_at = zero_policy_at + 1.0;

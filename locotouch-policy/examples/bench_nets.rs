@@ -135,25 +135,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (props, tacs, labels, mask) = sequences(&mut rng, t * b);
     let mut opt = locotouch_policy::Adam::new(locotouch_policy::AdamConfig::adamw(5e-4), &s);
     let mut cache = StudentCache::default();
-    let us = median_us(reps(3.0), || {
+    // One training step: forward, masked MSE, backward through time, AdamW.
+    let mut train_step = |props: &[f32], tacs: &[f32], labels: &[f32], mask: &[f32], t, b| {
         s.zero_grad();
-        s.forward(&props, &tacs, t, b, None, &mut cache, par)
+        s.forward(props, tacs, t, b, None, &mut cache, par)
             .expect("shapes");
-        let (_, g) = masked_mse(cache.actions(), &labels, &mask, 12);
+        let (_, g) = masked_mse(cache.actions(), labels, mask, 12);
         s.backward(&mut cache, &g, par).expect("shapes");
         opt.step(&mut s);
+    };
+    let us = median_us(reps(3.0), || {
+        train_step(&props, &tacs, &labels, &mask, t, b)
     });
     println!("student_train_t50_b16 {us:.1}");
     // The distillation's batch: 8 whole 10 s episodes (500 steps), per training step.
     let (t, b) = (500, 8);
     let (props, tacs, labels, mask) = sequences(&mut rng, t * b);
     let us = median_us(reps(1.0), || {
-        s.zero_grad();
-        s.forward(&props, &tacs, t, b, None, &mut cache, par)
-            .expect("shapes");
-        let (_, g) = masked_mse(cache.actions(), &labels, &mask, 12);
-        s.backward(&mut cache, &g, par).expect("shapes");
-        opt.step(&mut s);
+        train_step(&props, &tacs, &labels, &mask, t, b)
     });
     println!("student_train_t500_b8_per_step {:.1}", us / (t * b) as f64);
     Ok(())

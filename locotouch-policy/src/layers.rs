@@ -811,30 +811,15 @@ impl Gru {
         let g = 3 * hd;
         scratch.gi.resize(batch * g, 0.0);
         scratch.gh.resize(batch * g, 0.0);
-        for b in 0..batch {
-            for j in 0..hd {
-                let idx = b * hd + j;
-                let (r, z, n, hn) = (cache.r[idx], cache.z[idx], cache.n[idx], cache.hn[idx]);
-                let d = dh_new[idx];
-                let dn = d * (1.0 - z);
-                let dz = d * (cache.h[idx] - n);
-                dh[idx] = d * z;
-                let dn_pre = dn * (1.0 - n * n);
-                let dr = dn_pre * hn;
-                let dz_pre = dz * z * (1.0 - z);
-                let dr_pre = dr * r * (1.0 - r);
-                let (gi, gh) = (
-                    &mut scratch.gi[b * g..(b + 1) * g],
-                    &mut scratch.gh[b * g..(b + 1) * g],
-                );
-                gi[j] = dr_pre;
-                gi[hd + j] = dz_pre;
-                gi[2 * hd + j] = dn_pre;
-                gh[j] = dr_pre;
-                gh[hd + j] = dz_pre;
-                gh[2 * hd + j] = dn_pre * r;
-            }
-        }
+        gate_gradients(
+            cache,
+            dh_new,
+            batch,
+            hd,
+            &mut scratch.gi,
+            &mut scratch.gh,
+            dh,
+        );
         gemm(
             &mut self.weight_ih.grad,
             g,
@@ -894,6 +879,43 @@ impl Gru {
     }
 }
 
+/// The gradients of one GRU step's gate pre-activations, given the gradient `dh_new` of its
+/// output: into `dgi` (the input projection's, `[batch, 3 hidden]`) and `dgh` (the hidden
+/// projection's), and the direct part `dh_new * z` of the previous memory's gradient into
+/// `dh_prev` (the part through `W_hh` is the caller's product).
+fn gate_gradients(
+    cache: &GruStepCache,
+    dh_new: &[f32],
+    batch: usize,
+    hd: usize,
+    dgi: &mut [f32],
+    dgh: &mut [f32],
+    dh_prev: &mut [f32],
+) {
+    let g = 3 * hd;
+    for b in 0..batch {
+        let (gi, gh) = (&mut dgi[b * g..(b + 1) * g], &mut dgh[b * g..(b + 1) * g]);
+        for j in 0..hd {
+            let idx = b * hd + j;
+            let (r, z, n, hn) = (cache.r[idx], cache.z[idx], cache.n[idx], cache.hn[idx]);
+            let d = dh_new[idx];
+            let dn = d * (1.0 - z);
+            let dz = d * (cache.h[idx] - n);
+            dh_prev[idx] = d * z;
+            let dn_pre = dn * (1.0 - n * n);
+            let dr = dn_pre * hn;
+            let dz_pre = dz * z * (1.0 - z);
+            let dr_pre = dr * r * (1.0 - r);
+            gi[j] = dr_pre;
+            gi[hd + j] = dz_pre;
+            gi[2 * hd + j] = dn_pre;
+            gh[j] = dr_pre;
+            gh[hd + j] = dz_pre;
+            gh[2 * hd + j] = dn_pre * r;
+        }
+    }
+}
+
 /// Scratch buffers of [`Gru::sequence_backward`], reused across calls.
 #[derive(Debug, Clone, Default)]
 pub struct GruSequenceScratch {
@@ -950,24 +972,7 @@ impl Gru {
                 &mut dgi[t * batch * g..(t + 1) * batch * g],
                 &mut dgh[t * batch * g..(t + 1) * batch * g],
             );
-            for b in 0..batch {
-                for j in 0..hd {
-                    let idx = b * hd + j;
-                    let (r, z, n, hn) = (c.r[idx], c.z[idx], c.n[idx], c.hn[idx]);
-                    let d = dh[idx];
-                    let dn_pre = d * (1.0 - z) * (1.0 - n * n);
-                    let dz_pre = d * (c.h[idx] - n) * z * (1.0 - z);
-                    let dr_pre = dn_pre * hn * r * (1.0 - r);
-                    carry[idx] = d * z;
-                    let (gi, gh) = (&mut gi_t[b * g..(b + 1) * g], &mut gh_t[b * g..(b + 1) * g]);
-                    gi[j] = dr_pre;
-                    gi[hd + j] = dz_pre;
-                    gi[2 * hd + j] = dn_pre;
-                    gh[j] = dr_pre;
-                    gh[hd + j] = dz_pre;
-                    gh[2 * hd + j] = dn_pre * r;
-                }
-            }
+            gate_gradients(c, dh, batch, hd, gi_t, gh_t, carry);
             gemm(
                 carry,
                 batch,
