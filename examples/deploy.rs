@@ -15,7 +15,8 @@
 //!
 //! Operators: `script` (the simulated robot's default), `script:transport` (the paper's
 //! real-world test: 6 m forward at 0.3 m/s, a 90 degree turn, stop, lie down; with
-//! `--seconds 0`), `remote` (the Unitree remote, read from
+//! `--seconds 0`), `script:transport-steered` (the same with the heading held on the IMU's yaw
+//! during the walk, as the paper's operator steers by eye), `remote` (the Unitree remote, read from
 //! the robot's state), `joystick:/dev/input/js0` (a DualSense or Xbox pad), `keyboard` (keys on
 //! standard input: `i` stand up, `k` lie down, `j` policy, `l` zero-command policy, `w a s d
 //! q e` to steer, `x` to stop). With `--seconds 0` the run ends once the operator has laid
@@ -102,6 +103,7 @@ fn operator(
     Ok(match name {
         "script" => Box::new(sim_script(seconds, stand_s)),
         "script:transport" => Box::new(transport_script(stand_s)),
+        "script:transport-steered" => Box::new(SteeredTransport::new(stand_s, state.clone())),
         "remote" => Box::new(UnitreeRemote::new(state.clone())),
         "keyboard" => {
             eprintln!(
@@ -117,8 +119,8 @@ fn operator(
             )?),
             None => {
                 return Err(format!(
-                    "unknown operator {other:?}: script, script:transport, remote, keyboard or \
-                     joystick:PATH"
+                    "unknown operator {other:?}: script, script:transport, \
+                     script:transport-steered, remote, keyboard or joystick:PATH"
                 )
                 .into());
             }
@@ -181,8 +183,8 @@ fn transport_script(stand_s: f64) -> ScriptedOperator {
     let idle = OperatorInput::default();
     let zero_policy_at = 0.5 + stand_s + 0.5;
     let policy_at = zero_policy_at + 1.0;
-    let walk_from = policy_at + 1.0;
-    let turn_from = walk_from + 20.0;
+    let (walk_from, turn_from) = transport_walk(stand_s);
+    debug_assert!((walk_from - (policy_at + 1.0)).abs() < 1e-9);
     let stop_at = turn_from + 3.9;
     let lie_at = stop_at + 2.0;
     ScriptedOperator::new(vec![
@@ -212,6 +214,74 @@ fn transport_script(stand_s: f64) -> ScriptedOperator {
         (lie_at, press(Button::Down)),
         (lie_at + 0.1, idle),
     ])
+}
+
+/// When the walk of [`transport_script`] starts and ends, s after the first poll.
+fn transport_walk(stand_s: f64) -> (f64, f64) {
+    let walk_from = 0.5 + stand_s + 0.5 + 2.0;
+    (walk_from, walk_from + 20.0)
+}
+
+/// [`transport_script`] with the heading held during the walk, as the paper's operator does
+/// by eye with the right stick: the IMU's yaw at the start of the walk is the target, and the
+/// yaw-rate command is `1.5 (target - yaw)` rad/s, within +-0.4 (a trained policy drifts in
+/// heading: the shipped student turns at about -0.07 rad/s under a straight command in its
+/// own training environment).
+struct SteeredTransport {
+    script: ScriptedOperator,
+    state: Latest<LowState>,
+    walk: (f64, f64),
+    started: Option<std::time::Instant>,
+    target_yaw: Option<f32>,
+}
+
+impl SteeredTransport {
+    fn new(stand_s: f64, state: Latest<LowState>) -> Self {
+        Self {
+            script: transport_script(stand_s),
+            state,
+            walk: transport_walk(stand_s),
+            started: None,
+            target_yaw: None,
+        }
+    }
+}
+
+impl OperatorSource for SteeredTransport {
+    fn poll(&mut self) -> Result<Option<OperatorInput>, locotouch_go1::RuntimeError> {
+        let t = self
+            .started
+            .get_or_insert_with(std::time::Instant::now)
+            .elapsed()
+            .as_secs_f64();
+        let Some(mut input) = self.script.poll()? else {
+            return Ok(None);
+        };
+        if t >= self.walk.0
+            && t < self.walk.1
+            && let Some((state, _, _)) = self.state.read()
+        {
+            let q = state.imu.quaternion; // w, x, y, z
+            let yaw =
+                (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
+            let target = *self.target_yaw.get_or_insert(yaw);
+            let mut err = target - yaw;
+            if err > std::f32::consts::PI {
+                err -= std::f32::consts::TAU;
+            } else if err < -std::f32::consts::PI {
+                err += std::f32::consts::TAU;
+            }
+            let wz = (1.5 * err).clamp(-0.4, 0.4);
+            let max = locotouch_go1::OperatorConfig::default().max_command[2];
+            // Right stick left = turn left (positive yaw rate).
+            input.right[0] = if wz.abs() < 0.01 {
+                0.0
+            } else {
+                -stick_for(wz, max)
+            };
+        }
+        Ok(Some(input))
+    }
 }
 
 fn run(args: Args) -> Result<(), BoxError> {
@@ -338,10 +408,29 @@ fn run(args: Args) -> Result<(), BoxError> {
     if args.seconds <= 0.0 {
         println!("running until the robot has been laid down (D-pad down)");
     }
+    // When the loaded object first stopped touching the robot for 0.5 s, and in which mode.
+    let mut off_since: Option<f64> = None;
+    let mut fell: Option<(f64, String)> = None;
     while args.seconds <= 0.0 || start.elapsed().as_secs_f64() < args.seconds {
         std::thread::sleep(Duration::from_millis(5));
         if args.seconds <= 0.0 && lying_since.is_some_and(|t| t.elapsed() > lie_done) {
             break;
+        }
+        if loaded
+            && fell.is_none()
+            && let Some(s) = sim_robot.as_ref().and_then(SimGo1::status)
+        {
+            let t = start.elapsed().as_secs_f64();
+            if s.object_on_robot {
+                off_since = None;
+            } else if t - *off_since.get_or_insert(t) > 0.5 {
+                let mode = modes.last().map_or("-".to_string(), |m| m.1.clone());
+                println!(
+                    "{t:7.3} s  the object is off the robot (since {:.3} s, in {mode})",
+                    off_since.unwrap_or(t)
+                );
+                fell = Some((off_since.unwrap_or(t), mode));
+            }
         }
         if let Some(((mode, fault), _, _)) = deployment.slots().mode.read()
             && last_mode != Some(mode)
@@ -370,13 +459,19 @@ fn run(args: Args) -> Result<(), BoxError> {
     if let Some(s) = status {
         println!(
             "simulated robot: base height {:.3} m, tilt {:.2} rad, walked to ({:.2}, {:.2}) m \
-             ({:.2} m from the start), object on the robot: {}",
+             ({:.2} m from the start), object on the robot: {} (height {:.3} m){}",
             s.base_height_m,
             s.tilt_rad,
             s.base_xy_m[0],
             s.base_xy_m[1],
             s.base_xy_m[0].hypot(s.base_xy_m[1]),
-            s.object_on_robot
+            s.object_on_robot,
+            s.object_height_m,
+            match &fell {
+                Some((t, mode)) => format!("; off it from {t:.1} s ({mode})"),
+                None if loaded => "; on it throughout".to_string(),
+                None => String::new(),
+            }
         );
     }
     if let Some(robot) = sim_robot {

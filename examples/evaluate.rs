@@ -15,6 +15,8 @@
 //! Prints the table B-5s, B-10s, T-5s, T-10s with counts and writes it as JSON
 //! (`--json`, default `<model>/eval.json`). `--task` evaluates the policy on another task's
 //! environment with the same observation width (the locomotion baseline on transport).
+//! `--gait` adds the gait of every trajectory (the symmetry study's figures: diagonal-pair
+//! swing durations, their consecutive ratios as a histogram, the stepping frequency).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -22,8 +24,10 @@ use std::time::Instant;
 use clap::Parser;
 use locotouch_env::distill::{DistillRecipe, StudentPolicy, TactileInput, load_student};
 use locotouch_env::training::{
-    EvalConfig, MeanAction, TaskPreset, TrainRecipe, evaluate, load_actor_critic,
+    EvalConfig, EvalStep, EvalTask, MeanAction, TaskPreset, TrainRecipe, evaluate_observed,
+    load_actor_critic,
 };
+use locotouch_gait::{GaitRecorder, GaitStatistics};
 use locotouch_policy::Threads;
 
 type Error = Box<dyn std::error::Error>;
@@ -57,6 +61,13 @@ struct Args {
     /// Where the table goes as JSON (default `<model>/eval.json`).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Append the table's row to this Markdown file (its header written when the file is new).
+    #[arg(long)]
+    markdown: Option<PathBuf>,
+    /// Also record the gait of every trajectory (diagonal-pair swing durations, their
+    /// consecutive ratios, the stepping frequency) into the JSON's `gait` section.
+    #[arg(long)]
+    gait: bool,
 }
 
 fn main() -> Result<(), Error> {
@@ -71,6 +82,7 @@ fn main() -> Result<(), Error> {
         ..EvalConfig::default()
     };
     let threads = Threads::Count(args.threads);
+    let mut gait = GaitStudy::new(args.gait);
     let t0 = Instant::now();
     let (kind, task_name, table) = match TrainRecipe::load(&args.model) {
         Ok(recipe) => {
@@ -84,7 +96,7 @@ fn main() -> Result<(), Error> {
                 net: &mut net,
                 threads,
             };
-            let table = evaluate(&env, &mut policy, &eval)?;
+            let table = evaluate_observed(&env, &mut policy, &eval, &mut |s| gait.observe(s))?;
             (recipe.task.name().to_string(), task_name, table)
         }
         Err(ppo_err) => {
@@ -106,7 +118,8 @@ fn main() -> Result<(), Error> {
                 TactileInput::Zeros => "student_no_tactile",
             };
             let mut policy = StudentPolicy::new(student, recipe.distill_env.tactile, threads);
-            let table = evaluate(&recipe.env, &mut policy, &eval)?;
+            let table =
+                evaluate_observed(&recipe.env, &mut policy, &eval, &mut |s| gait.observe(s))?;
             (name.to_string(), name.to_string(), table)
         }
     };
@@ -155,8 +168,130 @@ fn main() -> Result<(), Error> {
         o.insert("policy".into(), args.model.display().to_string().into());
         o.insert("task".into(), task_name.into());
         o.insert("seconds".into(), secs.into());
+        if args.gait {
+            o.insert("gait".into(), gait.to_json()?);
+        }
+    }
+    if args.gait {
+        for (name, stats) in [("B", &gait.balance), ("T", &gait.transport)] {
+            let g = stats.summary();
+            println!(
+                "gait {name}: {} pair swings of {:.3} s ((FR, RL) {:.3}, (FL, RR) {:.3}), consecutive ratio median {:.3}, \
+                 {:.1} % within 20 %, mean |ln ratio| {:.3}, alternation {:.1} %, stepping \
+                 {:.2} Hz",
+                g.swings,
+                g.mean_swing_s,
+                g.pair_mean_swing_s[0],
+                g.pair_mean_swing_s[1],
+                g.median_ratio,
+                100.0 * g.within_20_percent,
+                g.mean_abs_log_ratio,
+                100.0 * g.alternation_share,
+                g.stepping_hz
+            );
+        }
     }
     std::fs::write(&json, serde_json::to_string_pretty(&value)?)?;
     println!("wrote {}", json.display());
+    if let Some(md) = &args.markdown {
+        use std::io::Write;
+        let new = !md.exists();
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(md)?;
+        if new {
+            writeln!(
+                f,
+                "| policy | trajectories per task | B-5s | B-10s | T-5s | T-10s | T tracking \
+                 error (standing still) | seconds |"
+            )?;
+            writeln!(f, "|---|---|---|---|---|---|---|---|")?;
+        }
+        writeln!(
+            f,
+            "| `{}` ({kind}) | {} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.3} m/s, {:.3} \
+             rad/s ({:.3}, {:.3}) | {secs:.0} |",
+            args.model.display(),
+            t.trajectories,
+            b.success_pct[0],
+            b.success_pct[1],
+            t.success_pct[0],
+            t.success_pct[1],
+            t.lin_vel_error_m_s,
+            t.ang_vel_error_rad_s,
+            t.standing_lin_vel_error_m_s,
+            t.standing_ang_vel_error_rad_s
+        )?;
+        println!("appended the row to {}", md.display());
+    }
     Ok(())
+}
+
+/// The gait of every counted trajectory, per task.
+struct GaitStudy {
+    enabled: bool,
+    recorders: Vec<GaitRecorder>,
+    task: Option<EvalTask>,
+    balance: GaitStatistics,
+    transport: GaitStatistics,
+}
+
+/// Histogram edges of the consecutive ratios in the JSON: 0 to 3 in steps of 0.05.
+const RATIO_BIN: f64 = 0.05;
+const RATIO_BINS: usize = 60;
+
+impl GaitStudy {
+    fn new(enabled: bool) -> Self {
+        Self {
+            enabled,
+            recorders: Vec::new(),
+            task: None,
+            balance: GaitStatistics::default(),
+            transport: GaitStatistics::default(),
+        }
+    }
+
+    fn observe(&mut self, step: &EvalStep<'_>) {
+        if !self.enabled {
+            return;
+        }
+        if self.task != Some(step.task) {
+            self.task = Some(step.task);
+            self.recorders = vec![GaitRecorder::new(); step.batch.len()];
+        }
+        let stats = match step.task {
+            EvalTask::Balance => &mut self.balance,
+            EvalTask::Transport => &mut self.transport,
+        };
+        for (w, (rec, env)) in self.recorders.iter_mut().zip(step.batch.envs()).enumerate() {
+            if step.out.terminated[w] || step.out.truncated[w] {
+                rec.reset();
+            } else if step.counted[w] {
+                rec.observe(
+                    env.gait_state().timers(),
+                    f64::from(env.policy_dt_s()),
+                    stats,
+                );
+            }
+        }
+    }
+
+    fn to_json(&self) -> Result<serde_json::Value, Error> {
+        let task = |s: &GaitStatistics| -> Result<serde_json::Value, Error> {
+            let mut counts = vec![0usize; RATIO_BINS + 1];
+            for r in &s.consecutive_ratio {
+                counts[((r / RATIO_BIN) as usize).min(RATIO_BINS)] += 1;
+            }
+            Ok(serde_json::json!({
+                "summary": serde_json::to_value(s.summary())?,
+                "ratio_bin": RATIO_BIN,
+                "ratio_counts": counts,
+            }))
+        };
+        Ok(serde_json::json!({
+            "balance": task(&self.balance)?,
+            "transport": task(&self.transport)?,
+        }))
+    }
 }

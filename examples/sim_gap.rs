@@ -9,7 +9,12 @@
 //! cargo run --release --example sim_gap -- --measured rec.jsonl --report out.json
 //! ```
 //!
-//! Prints the diagnosis, writes `OUT.json` (`gap_before`, `gap_after`, `noise_floor`, `effects`,
+//! The diagnosis first calibrates the skin (footprint and threshold fitted to the recording,
+//! reported apart from the effects; `--calibrate-on HEALTHY.jsonl` calibrates on another
+//! recording of the same skin instead, so that a changed footprint is an effect).
+//!
+//! Prints the diagnosis, writes `OUT.json` (`gap_before`, `gap_after`, `noise_floor`,
+//! `model_form_floor`, `calibration`, `effects`, `dropped`,
 //! `unexplained`, the fitted `model`, every step, rejected and partial candidates, the
 //! residuals; and, when every frame carries the dynamics fields `q`, `dq`, `q_target`,
 //! `gravity`, `base_lin_vel`, `base_ang_vel`, `foot_contact`, a `dynamics` section from short
@@ -25,10 +30,10 @@ use std::path::{Path, PathBuf};
 use clap::Parser;
 use locotouch_env::discrepancy::{
     DiagnosisConfig, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, EffectKind,
-    SensorEffect, SensorModel, WorldTrace, diagnose, diagnose_dynamics, generate_dynamics,
-    generate_measured, scripted_trace,
+    SensorEffect, SensorModel, WorldTrace, calibrate, diagnose, diagnose_dynamics,
+    generate_dynamics, generate_measured, scripted_trace,
 };
-use locotouch_env::recording::{RecordingHeader, RecordingReader, RecordingWriter};
+use locotouch_env::recording::{RecordedFrame, RecordingHeader, RecordingReader, RecordingWriter};
 use locotouch_tactile::ObjectShape;
 
 #[derive(Parser, Debug)]
@@ -64,6 +69,24 @@ struct Args {
     /// Leave these effect kinds out of the library (snake_case names); repeatable.
     #[arg(long)]
     exclude: Vec<String>,
+    /// Calibrate the skin on this healthy recording of it first, then diagnose `--measured`
+    /// against that calibration (a footprint or threshold that differs is then an effect:
+    /// `contact_spread`, `threshold_scale`). Without it, the diagnosis calibrates on the
+    /// measured recording itself and reports the calibration apart.
+    #[arg(long)]
+    calibrate_on: Option<PathBuf>,
+}
+
+fn read(path: &Path) -> Result<(RecordingHeader, Vec<RecordedFrame>), Box<dyn std::error::Error>> {
+    let reader = RecordingReader::new(BufReader::new(
+        File::open(path).map_err(|e| format!("{}: {e}", path.display()))?,
+    ))?;
+    let head = reader.header().clone();
+    let mut frames = Vec::new();
+    for f in reader {
+        frames.push(f?);
+    }
+    Ok((head, frames))
 }
 
 fn header(shape: ObjectShape, mass_kg: f64, rate_hz: f64) -> RecordingHeader {
@@ -136,12 +159,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .measured
         .as_ref()
         .ok_or("give --measured REC.jsonl (or --generate PATH to make one)")?;
-    let reader = RecordingReader::new(BufReader::new(File::open(measured)?))?;
-    let head = reader.header().clone();
-    let mut frames = Vec::new();
-    for f in reader {
-        frames.push(f?);
-    }
+    let (head, frames) = read(measured)?;
     let has_dynamics = frames.iter().all(|f| {
         f.q.is_some()
             && f.dq.is_some()
@@ -173,19 +191,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             !args.exclude.iter().any(|x| name.trim_matches('"') == x)
         })
         .collect();
-    let config = DiagnosisConfig {
+    let mut config = DiagnosisConfig {
         library,
         bootstrap: args.bootstrap,
         seed: args.seed,
         ..DiagnosisConfig::default()
     };
-    let d = diagnose(
-        &trace,
-        &maps,
-        head.rate_hz,
-        &SensorModel::baseline(),
-        &config,
-    )?;
+    let baseline = match &args.calibrate_on {
+        Some(path) => {
+            let (h, f) = read(path)?;
+            let ref_trace = WorldTrace::from_frames(&h, &f)?;
+            let ref_maps: Vec<_> = f.into_iter().map(|f| f.taxels).collect();
+            let cal = calibrate(
+                &ref_trace,
+                &ref_maps,
+                config.block_s,
+                &SensorModel::baseline(),
+                &config.calibration,
+            )?;
+            println!(
+                "calibrated on {}: footprint {:.2} x {:.2} of the nominal, threshold {:.2} x \
+                 (held-out {:.2} % -> {:.2} %)",
+                path.display(),
+                cal.footprint_scale[0],
+                cal.footprint_scale[1],
+                cal.threshold_scale,
+                100.0 * cal.gap_nominal,
+                100.0 * cal.gap_calibrated
+            );
+            config.calibrate = false;
+            cal.model
+        }
+        None => SensorModel::baseline(),
+    };
+    let d = diagnose(&trace, &maps, head.rate_hz, &baseline, &config)?;
 
     println!("{}\n", d.verdict);
     println!(
@@ -222,8 +261,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     println!(
-        "\ngap_before {:.4}  gap_after {:.4}  noise_floor {:.4}  unexplained {}",
-        d.gap_before, d.gap_after, d.noise_floor, d.unexplained
+        "\ngap_before {:.4}  gap_after {:.4}  noise_floor {:.4}  model_form_floor {:.4}  \
+         unexplained {}",
+        d.gap_before, d.gap_after, d.noise_floor, d.model_form_floor, d.unexplained
     );
 
     if let Some(dy) = &dynamics {

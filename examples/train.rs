@@ -22,6 +22,7 @@ use clap::{Parser, ValueEnum};
 use locotouch_env::training::{
     TaskPreset, TrainEnv, TrainEnvConfig, TrainRecipe, load_actor_critic, warm_start,
 };
+use locotouch_gait::Symmetry;
 use locotouch_policy::{
     ActorCriticConfig, PpoConfig, Runner, RunnerConfig, Threads, VecEnv, read_csv,
 };
@@ -34,6 +35,14 @@ enum NetsArg {
     Paper,
     /// Actor and critic [256, 128, 64] (cheaper on a CPU).
     Cpu,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum SymmetryArg {
+    /// gamma_sym = alpha_task f_sym (the paper's method).
+    Adaptive,
+    /// gamma_sym = 1 (the paper's symmetry baseline).
+    Constant,
 }
 
 #[derive(Parser, Debug)]
@@ -51,6 +60,11 @@ struct Args {
     /// --resume).
     #[arg(long)]
     privileged_critic: bool,
+    /// How the gait reward sets gamma_sym for a diagonal pair in swing: `adaptive` (f_sym, the
+    /// paper's method) or `constant` (gamma_sym = 1, the paper's symmetry baseline); ignored
+    /// with --resume.
+    #[arg(long, value_enum, default_value = "adaptive")]
+    symmetry: SymmetryArg,
     /// Worlds stepped together (ignored with --resume).
     #[arg(long, default_value_t = 256)]
     envs: usize,
@@ -93,6 +107,10 @@ fn recipe(args: &Args) -> TrainRecipe {
     };
     let mut env = args.task.env();
     env.observations.critic_privileged = args.privileged_critic;
+    env.gait.symmetry = match args.symmetry {
+        SymmetryArg::Adaptive => Symmetry::Adaptive,
+        SymmetryArg::Constant => Symmetry::Constant,
+    };
     TrainRecipe {
         task: args.task,
         env,

@@ -98,6 +98,10 @@ pub fn gap_shrink(path: &Path, d: &Diagnosis) -> Result<(), Error> {
     font_ready();
     let mut labels = vec!["baseline".to_string()];
     let mut gaps = vec![d.gap_before];
+    if let Some(c) = &d.calibration {
+        labels.push("calibrated".into());
+        gaps.push(c.gap_calibrated);
+    }
     for s in &d.steps {
         labels.push(format!("+ {}", s.effect.name()));
         gaps.push(s.holdout_gap_after);
@@ -149,6 +153,17 @@ pub fn gap_shrink(path: &Path, d: &Diagnosis) -> Result<(), Error> {
     )))?
     .label("noise floor")
     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED.stroke_width(2)));
+    let both = 100.0 * (d.noise_floor + d.model_form_floor);
+    let orange = RGBColor(230, 140, 20);
+    c.draw_series(std::iter::once(PathElement::new(
+        vec![
+            (SegmentValue::Exact(0), both),
+            (SegmentValue::Exact(n), both),
+        ],
+        orange.stroke_width(2),
+    )))?
+    .label("noise + model-form floor")
+    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], orange.stroke_width(2)));
     c.configure_series_labels()
         .label_font(("sans-serif", 13))
         .border_style(BLACK)

@@ -30,7 +30,7 @@
 use locotouch_policy::{ActorCritic, PolicyError, StepBuffers, Threads, VecEnv};
 use serde::{Deserialize, Serialize};
 
-use crate::batch::{BatchEnv, EpisodeEnd, StepOut};
+use crate::batch::{BatchEnv, BatchStep, EpisodeEnd, StepOut};
 use crate::commands::Curriculum;
 use crate::env::{EnvConfig, NUM_REWARD_TERMS, Termination};
 use crate::error::{EnvError, Result};
@@ -327,6 +327,42 @@ pub fn evaluate(
     policy: &mut dyn EvalPolicy,
     eval: &EvalConfig,
 ) -> Result<SuccessTable> {
+    evaluate_observed(env, policy, eval, &mut |_| {})
+}
+
+/// Which task of the protocol a step belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EvalTask {
+    /// B: zero commands.
+    Balance,
+    /// T: commands from the final ranges.
+    Transport,
+}
+
+/// One step of the protocol as an observer sees it (after the step, before the ended worlds'
+/// bookkeeping).
+#[derive(Clone, Copy)]
+pub struct EvalStep<'a> {
+    /// The task.
+    pub task: EvalTask,
+    /// The worlds (those that ended this step are already reset).
+    pub batch: &'a BatchEnv,
+    /// The step's outputs (`terminated`, `truncated` per world).
+    pub out: &'a BatchStep,
+    /// `[n]`: the world's trajectory counts towards the table (a world that has run its
+    /// share keeps stepping but no longer counts).
+    pub counted: &'a [bool],
+}
+
+/// [`evaluate`] with `observer` called after every step: gait statistics, recordings, any
+/// figure of the rollouts (it cannot change them).
+pub fn evaluate_observed(
+    env: &EnvConfig,
+    policy: &mut dyn EvalPolicy,
+    eval: &EvalConfig,
+    observer: &mut dyn FnMut(&EvalStep<'_>),
+) -> Result<SuccessTable> {
     if eval.trajectories == 0 || eval.worlds == 0 {
         return Err(EnvError::InvalidConfig {
             name: "trajectories / worlds",
@@ -334,8 +370,8 @@ pub fn evaluate(
             reason: "must be >= 1",
         });
     }
-    let balance = run_task(env, policy, eval, true)?;
-    let transport = run_task(env, policy, eval, false)?;
+    let balance = run_task(env, policy, eval, EvalTask::Balance, observer)?;
+    let transport = run_task(env, policy, eval, EvalTask::Transport, observer)?;
     Ok(SuccessTable {
         config: eval.clone(),
         balance,
@@ -347,8 +383,10 @@ fn run_task(
     env: &EnvConfig,
     policy: &mut dyn EvalPolicy,
     eval: &EvalConfig,
-    balance: bool,
+    task: EvalTask,
+    observer: &mut dyn FnMut(&EvalStep<'_>),
 ) -> Result<TaskOutcome> {
+    let balance = task == EvalTask::Balance;
     let mut cfg = env.clone();
     let horizon = eval.horizons_s[1].max(eval.horizons_s[0]);
     cfg.episode_length_s = horizon;
@@ -377,6 +415,7 @@ fn run_task(
     let (mut lin_err, mut ang_err, mut err_n) = (0.0f64, 0.0f64, 0u64);
     let (mut lin_still, mut ang_still) = (0.0f64, 0.0f64);
     let mut episode_start = vec![true; worlds];
+    let mut counted = vec![true; worlds];
     while runs.iter().any(|r| *r < per_world) {
         let input = PolicyInput {
             n: worlds,
@@ -386,6 +425,15 @@ fn run_task(
         };
         policy.act(&input, &mut actions)?;
         batch.step(&actions, &mut out)?;
+        for (c, r) in counted.iter_mut().zip(&runs) {
+            *c = *r < per_world;
+        }
+        observer(&EvalStep {
+            task,
+            batch: &batch,
+            out: &out,
+            counted: &counted,
+        });
         for (s, (&te, &tr)) in episode_start
             .iter_mut()
             .zip(out.terminated.iter().zip(&out.truncated))

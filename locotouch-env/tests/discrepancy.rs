@@ -1,6 +1,11 @@
 //! The sensor-tier discrepancy workflow on data in which the effect is hidden: a generator
 //! renders "measured" recordings from a truth model; the diagnosis sees only the recording
 //! (world trace + maps) and the baseline model.
+//!
+//! Here the skin is the project's own renderer, so the baseline is already its calibration:
+//! most cases diagnose with `calibrate: false` (every effect of the library a candidate,
+//! `contact_spread` included); the calibration itself is tested on a skin with another
+//! footprint. Skins with other contact mechanics are `tests/tests/discrepancy_independent.rs`.
 #![allow(clippy::unwrap_used)]
 
 use locotouch_env::discrepancy::{
@@ -11,8 +16,13 @@ use locotouch_tactile::ObjectShape;
 
 const RATE_HZ: f64 = 100.0;
 
-/// Diagnoses a recording made by `truth` (seeded), with `library`.
+/// Diagnoses a recording made by `truth` (seeded), with `library`, against the nominal model
+/// as this skin's calibration.
 fn run(truth: &SensorModel, seed: u64, library: &[EffectKind]) -> Diagnosis {
+    run_with(truth, seed, library, false)
+}
+
+fn run_with(truth: &SensorModel, seed: u64, library: &[EffectKind], calibrate: bool) -> Diagnosis {
     let shape = ObjectShape::Cylinder {
         radius_m: 0.05,
         length_m: 0.3,
@@ -24,6 +34,7 @@ fn run(truth: &SensorModel, seed: u64, library: &[EffectKind]) -> Diagnosis {
         library: library.to_vec(),
         bootstrap: 40,
         seed,
+        calibrate,
         ..DiagnosisConfig::default()
     };
     diagnose(&trace, &maps, RATE_HZ, &SensorModel::baseline(), &config).unwrap()
@@ -56,6 +67,31 @@ fn no_effect_is_named_when_none_is_hidden() {
         assert!(!d.unexplained, "seed {seed}: {}", d.verdict);
         assert!(at_floor(&d), "seed {seed}: {}", d.verdict);
     }
+}
+
+#[test]
+fn calibration_fits_the_skins_footprint_and_names_nothing_on_a_healthy_recording() {
+    // The renderer's own skin: calibration stays near the nominal and nothing is named.
+    let d = run_with(&SensorModel::baseline(), 21, &EffectKind::ALL, true);
+    let cal = d.calibration.as_ref().unwrap();
+    assert!(d.effects.is_empty() && !d.unexplained, "{}", d.verdict);
+    for s in cal.footprint_scale {
+        assert!((s - 1.0).abs() < 0.15, "{cal:?}");
+    }
+    // A skin whose footprint is 1.4 times the nominal: calibration, reported far from the
+    // nominal, not an effect.
+    let base = SensorModel::baseline();
+    let wide = base.with(&SensorEffect::ContactSpread {
+        footprint_x_m: base.footprint_x_m * 1.4,
+        footprint_y_m: base.footprint_y_m * 1.4,
+    });
+    let d = run_with(&wide, 22, &EffectKind::ALL, true);
+    println!("{}", d.verdict);
+    assert!(d.effects.is_empty() && !d.unexplained, "{}", d.verdict);
+    let cal = d.calibration.as_ref().unwrap();
+    assert!(!cal.far_from_nominal.is_empty(), "{cal:?}");
+    assert!(cal.gap_calibrated < 0.5 * cal.gap_nominal, "{cal:?}");
+    assert!(at_floor(&d), "{}", d.verdict);
 }
 
 #[test]
@@ -177,7 +213,15 @@ fn an_effect_missing_from_the_library_is_reported_unexplained() {
     let d = run(&truth, 12, &library);
     println!("{}", d.verdict);
     assert!(d.unexplained, "{}", d.verdict);
-    assert!(d.effects.is_empty(), "a wrong effect named: {}", d.verdict);
+    // An effect that lowers the held-out gap stays in the model, but only as a partial
+    // explanation: nothing is claimed as the cause.
+    assert!(
+        d.effects
+            .iter()
+            .all(|e| d.partial.iter().any(|p| p.effect == *e)),
+        "an effect claimed as the cause: {}",
+        d.verdict
+    );
     // With crosstalk in the library the same data is explained.
     let d = run(&truth, 12, &EffectKind::ALL);
     assert_eq!(names(&d), ["crosstalk"], "{}", d.verdict);

@@ -42,6 +42,7 @@ mod error;
 mod fsym;
 mod legs;
 mod reward;
+mod stats;
 
 pub use error::{GaitError, Result};
 pub use fsym::{Breakpoints, FsymParams};
@@ -50,3 +51,4 @@ pub use reward::{
     FootTimers, GaitBatch, GaitConfig, GaitReward, GaitState, GaitTerms, RewardForm, Symmetry,
     TaskScore, TaskState,
 };
+pub use stats::{GaitRecorder, GaitStatistics, GaitSummary, PAIR_TOLERANCE_S};

@@ -1,1 +1,5 @@
-//! Cross-crate contracts of the locotouch workspace live in `tests/`; this library is empty.
+//! Cross-crate contracts of the locotouch workspace live in `tests/`. This library holds what
+//! they share that is not the project's own code: [`skins`], independent "measured data"
+//! generators for the discrepancy workflow.
+
+pub mod skins;

@@ -184,3 +184,29 @@ fn the_replayed_map_and_the_contact_path_agree() {
     assert_eq!(f.force_n()[centre], max);
     assert!(m.bits()[centre]);
 }
+
+#[test]
+fn the_independent_skins_share_only_the_recording_format_and_the_layout() {
+    // The discrepancy workflow is tested on data it did not make: the generators may use the
+    // project's recording format and taxel layout, nothing of the diagnosis or its renderer.
+    let src =
+        std::fs::read_to_string(root().join("tests/src/skins.rs")).expect("tests/src/skins.rs");
+    for line in src
+        .lines()
+        .filter(|l| l.trim_start().starts_with("use locotouch"))
+    {
+        assert!(
+            line.contains("locotouch_env::recording::")
+                || line.contains("locotouch_tactile::{ObjectShape, SensorLayout, TaxelMap}"),
+            "skins.rs imports more than the format and the layout: {line}"
+        );
+    }
+    for word in ["discrepancy", "Replayer", "TactileModel", "SensorModel"] {
+        assert!(
+            !src.lines()
+                .filter(|l| !l.trim_start().starts_with("//"))
+                .any(|l| l.contains(word)),
+            "skins.rs uses {word}"
+        );
+    }
+}

@@ -20,6 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::calibrate::{Calibration, CalibrationConfig};
 use super::fit::Agreement;
 use super::sensor::{SensorEffect, SensorModel, SensorRenderer, WorldTrace};
 use crate::error::{EnvError, Result};
@@ -157,6 +158,12 @@ pub struct DiagnosisConfig {
     pub structure_z: f64,
     /// Seed of the bootstrap and the noise-floor estimate.
     pub seed: u64,
+    /// Fit the baseline's footprint and threshold to the recording before judging effects
+    /// (`contact_spread` and `threshold_scale` are then calibration, not effects). Default
+    /// true; false for a baseline already calibrated on a healthy recording of the skin.
+    pub calibrate: bool,
+    /// How the calibration searches.
+    pub calibration: CalibrationConfig,
 }
 
 impl Default for DiagnosisConfig {
@@ -168,6 +175,8 @@ impl Default for DiagnosisConfig {
             block_s: 1.0,
             structure_z: 5.0,
             seed: 0,
+            calibrate: true,
+            calibration: CalibrationConfig::default(),
         }
     }
 }
@@ -220,12 +229,46 @@ pub struct Residual {
     pub taxel_dispersion_z: f64,
     /// Frame-to-frame persistence of residuals against independent flips, z score.
     pub persistence_z: f64,
+    /// Share of the readings at the simulated contact's edge (a 3 x 3 neighbourhood with both
+    /// pressed and unpressed taxels), where a contact model of another form disagrees.
+    #[serde(default)]
+    pub edge_share: f64,
+    /// Disagreement rate at the edge.
+    #[serde(default)]
+    pub edge_rate: f64,
+    /// Disagreement rate away from the edge (the dispersion and persistence scores are of
+    /// these readings).
+    #[serde(default)]
+    pub off_edge_rate: f64,
+    /// Readings away from the edge.
+    #[serde(default)]
+    pub off_edge_readings: f64,
+    /// The edge's disagreements beyond the flips, per reading of the whole map: the model-form
+    /// misfit.
+    #[serde(default)]
+    pub edge_excess: f64,
+    /// Edge disagreement rate in the slowest third of the frames (object speed).
+    #[serde(default)]
+    pub edge_rate_slow: f64,
+    /// Edge disagreement rate in the fastest third.
+    #[serde(default)]
+    pub edge_rate_fast: f64,
+}
+
+/// An effect accepted on the way and removed from the final model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dropped {
+    /// The step that added it.
+    pub step: Step,
+    /// Why it left.
+    pub reason: String,
 }
 
 /// What the diagnosis found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Diagnosis {
-    /// Held-out gap of the baseline: mean fraction of taxels that disagree per frame.
+    /// Held-out gap of the baseline as given (before calibration): mean fraction of taxels
+    /// that disagree per frame.
     pub gap_before: f64,
     /// Held-out gap of the final model.
     pub gap_after: f64,
@@ -233,6 +276,13 @@ pub struct Diagnosis {
     pub noise_floor: f64,
     /// Standard deviation of that expectation over bootstrap replicates.
     pub noise_floor_sd: f64,
+    /// The disagreement at the contact's edge beyond the noise that no effect explains and
+    /// that does not grow with the object's speed: the contact model's form is not the
+    /// skin's. Reported apart: a gap at `noise_floor + model_form_floor` is "nothing missing".
+    pub model_form_floor: f64,
+    /// The calibration (with [`DiagnosisConfig::calibrate`]): the baseline's footprint and
+    /// threshold fitted to this skin, and which are far from the nominal.
+    pub calibration: Option<Calibration>,
     /// The effects added, in order.
     pub effects: Vec<SensorEffect>,
     /// True when structured disagreement remains that no candidate explains.
@@ -241,10 +291,13 @@ pub struct Diagnosis {
     pub steps: Vec<Step>,
     /// The best candidates that were not accepted at the last step, best first.
     pub rejected: Vec<Rejected>,
-    /// Effects that passed the gates but, with the verdict unexplained, removed less than half
-    /// of the excess present when they were added: partial matches, not named as found (and
-    /// not in [`Diagnosis::model`]).
+    /// With the verdict unexplained, the effects that removed less than half of the excess
+    /// present when they were added: partial explanations. They stay in
+    /// [`Diagnosis::effects`] and the model (their held-out gain holds); the word is about the
+    /// explanation, not a reason to drop them.
     pub partial: Vec<Step>,
+    /// Effects accepted on the way whose held-out gain did not hold in the final model.
+    pub dropped: Vec<Dropped>,
     /// The residual of the final model (held-out half).
     pub residual_after: Residual,
     /// The residual of the baseline (held-out half).
@@ -276,7 +329,7 @@ fn counts(sim: &[TaxelMap], measured: &[TaxelMap], frames: &[usize]) -> Agreemen
 }
 
 /// Per-frame disagreement fractions over `frames`.
-fn frame_gaps(sim: &[TaxelMap], measured: &[TaxelMap], frames: &[usize]) -> Vec<f64> {
+pub(super) fn frame_gaps(sim: &[TaxelMap], measured: &[TaxelMap], frames: &[usize]) -> Vec<f64> {
     frames
         .iter()
         .map(|&k| {
@@ -351,62 +404,120 @@ impl Data<'_> {
         })
     }
 
-    fn residual(&self, sim: &[TaxelMap], frames: &[usize], rate_hz: f64) -> Residual {
+    /// Object speed at frame `k` (from the previous frame), m/s.
+    fn speed(&self, k: usize, rate_hz: f64) -> f64 {
+        if k == 0 {
+            return 0.0;
+        }
+        let a = self.trace.object_in_base[k - 1].translation.vector;
+        let b = self.trace.object_in_base[k].translation.vector;
+        (b - a).norm() * rate_hz
+    }
+
+    fn residual(&self, sim: &[TaxelMap], frames: &[usize], rate_hz: f64, p: f64) -> Residual {
         let rows = self.taxels / self.cols;
+        let cols = self.cols;
         let mut per_taxel = vec![0.0; self.taxels];
+        // Off-edge: readings per taxel and disagreements there.
+        let mut off_n = vec![0.0f64; self.taxels];
+        let mut off_k = vec![0.0f64; self.taxels];
+        let (mut edge_n, mut edge_k) = (0.0f64, 0.0f64);
         let mut measured_on = 0usize;
         let mut total = 0usize;
-        let mut persist = 0usize;
-        for (i, &k) in frames.iter().enumerate() {
-            let prev = i.checked_sub(1).map(|j| frames[j]).filter(|&p| p + 1 == k);
-            for (t, count) in per_taxel.iter_mut().enumerate() {
+        let (mut persist, mut pairs_both_off) = (0usize, 0usize);
+        let mut prev_off_wrong: Vec<Option<bool>> = vec![None; self.taxels];
+        let mut edge_rate_frames: Vec<(f64, f64)> = Vec::with_capacity(frames.len());
+        let mut last_frame: Option<usize> = None;
+        let mut edge = vec![false; self.taxels];
+        for &k in frames {
+            if last_frame.is_none_or(|l| l + 1 != k) {
+                prev_off_wrong.iter_mut().for_each(|x| *x = None);
+            }
+            last_frame = Some(k);
+            contact_edges(sim[k].bits(), rows, cols, &mut edge);
+            let (mut fe_n, mut fe_k) = (0.0, 0.0);
+            for t in 0..self.taxels {
                 let (s, m) = (sim[k].bits()[t], self.measured[k].bits()[t]);
-                if s != m {
-                    *count += 1.0;
+                let wrong = s != m;
+                if wrong {
+                    per_taxel[t] += 1.0;
                     total += 1;
                     if m {
                         measured_on += 1;
                     }
-                    if let Some(p) = prev
-                        && sim[p].bits()[t] != self.measured[p].bits()[t]
-                    {
-                        persist += 1;
-                    }
                 }
+                if edge[t] {
+                    fe_n += 1.0;
+                    fe_k += f64::from(u8::from(wrong));
+                    prev_off_wrong[t] = None;
+                } else {
+                    off_n[t] += 1.0;
+                    off_k[t] += f64::from(u8::from(wrong));
+                    if let Some(was) = prev_off_wrong[t] {
+                        pairs_both_off += 1;
+                        if was && wrong {
+                            persist += 1;
+                        }
+                    }
+                    prev_off_wrong[t] = Some(wrong);
+                }
+            }
+            edge_n += fe_n;
+            edge_k += fe_k;
+            if fe_n > 0.0 {
+                edge_rate_frames.push((self.speed(k, rate_hz), fe_k / fe_n));
             }
         }
         let n = frames.len().max(1) as f64;
-        let q = total as f64 / (n * self.taxels as f64);
-        // Dispersion of per-taxel counts: under independent flips ~ chi^2 with taxels - 1 dof.
-        let m = total as f64 / self.taxels as f64;
-        let dispersion_z = if m > 0.0 {
-            let x2: f64 = per_taxel.iter().map(|c| (c - m) * (c - m) / m).sum();
-            let dof = (self.taxels - 1) as f64;
-            (x2 - dof) / (2.0 * dof).sqrt()
+        // Off-edge: dispersion of the per-taxel counts against one common rate (binomial),
+        // and persistence of a disagreement at a taxel into the next frame.
+        let off_total_n: f64 = off_n.iter().sum();
+        let off_total_k: f64 = off_k.iter().sum();
+        let q = if off_total_n > 0.0 {
+            off_total_k / off_total_n
         } else {
             0.0
         };
-        // Persistence: a residual at the same taxel in consecutive frames, expected q^2 per
-        // (pair of consecutive frames, taxel) under independence.
-        let pairs = frames.windows(2).filter(|w| w[0] + 1 == w[1]).count() as f64;
-        let expected = pairs * self.taxels as f64 * q * q;
+        let mut x2 = 0.0;
+        let mut dof = 0.0;
+        for (nt, kt) in off_n.iter().zip(&off_k) {
+            let var = nt * q * (1.0 - q);
+            if var > 0.0 {
+                x2 += (kt - nt * q).powi(2) / var;
+                dof += 1.0;
+            }
+        }
+        let dispersion_z = if dof > 1.0 {
+            (x2 - (dof - 1.0)) / (2.0 * (dof - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        let expected = pairs_both_off as f64 * q * q;
         let persistence_z = if expected > 0.0 {
             (persist as f64 - expected) / expected.sqrt().max(1.0)
         } else {
             0.0
         };
+        // Edge readings against speed: the slowest and the fastest third of the frames.
+        edge_rate_frames.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let third = edge_rate_frames.len() / 3;
+        let slow = mean(
+            &edge_rate_frames[..third]
+                .iter()
+                .map(|x| x.1)
+                .collect::<Vec<_>>(),
+        );
+        let fast = mean(
+            &edge_rate_frames[edge_rate_frames.len() - third..]
+                .iter()
+                .map(|x| x.1)
+                .collect::<Vec<_>>(),
+        );
         let per_row = (0..rows)
-            .map(|r| {
-                per_taxel[r * self.cols..(r + 1) * self.cols]
-                    .iter()
-                    .sum::<f64>()
-                    / (n * self.cols as f64)
-            })
+            .map(|r| per_taxel[r * cols..(r + 1) * cols].iter().sum::<f64>() / (n * cols as f64))
             .collect();
-        let per_column = (0..self.cols)
-            .map(|c| {
-                (0..rows).map(|r| per_taxel[r * self.cols + c]).sum::<f64>() / (n * rows as f64)
-            })
+        let per_column = (0..cols)
+            .map(|c| (0..rows).map(|r| per_taxel[r * cols + c]).sum::<f64>() / (n * rows as f64))
             .collect();
         // Per time block and per object speed.
         let gaps = frame_gaps(sim, self.measured, frames);
@@ -421,17 +532,12 @@ impl Data<'_> {
         let edges = [0.02, 0.05, 0.1, 0.2, f64::INFINITY];
         let mut speed: Vec<(f64, Vec<f64>)> = edges.iter().map(|e| (*e, Vec::new())).collect();
         for (g, &k) in gaps.iter().zip(frames) {
-            let v = if k > 0 {
-                let a = self.trace.object_in_base[k - 1].translation.vector;
-                let b = self.trace.object_in_base[k].translation.vector;
-                (b - a).norm() * rate_hz
-            } else {
-                0.0
-            };
+            let v = self.speed(k, rate_hz);
             if let Some(bin) = speed.iter_mut().find(|(e, _)| v <= *e) {
                 bin.1.push(*g);
             }
         }
+        let all = n * self.taxels as f64;
         Residual {
             per_row,
             per_column,
@@ -449,18 +555,45 @@ impl Data<'_> {
                 .collect(),
             taxel_dispersion_z: dispersion_z,
             persistence_z,
+            edge_share: edge_n / all,
+            edge_rate: if edge_n > 0.0 { edge_k / edge_n } else { 0.0 },
+            off_edge_rate: q,
+            off_edge_readings: off_total_n,
+            edge_excess: ((edge_k - p * edge_n) / all).max(0.0),
+            edge_rate_slow: slow,
+            edge_rate_fast: fast,
         }
     }
 }
 
-/// Diagnoses `measured` maps (one per frame of `trace`) against the `baseline` model.
-pub fn diagnose(
+/// Marks the taxels at the simulated contact's edge: those whose 3 x 3 neighbourhood holds
+/// both a pressed and an unpressed taxel (both sides of the boundary). A model whose contact
+/// mechanics differ from the skin's disagrees there; what it gets wrong elsewhere is not a
+/// matter of the contact's form.
+fn contact_edges(bits: &[bool], rows: usize, cols: usize, edge: &mut [bool]) {
+    for r in 0..rows {
+        for c in 0..cols {
+            let (mut on, mut off) = (false, false);
+            for rr in r.saturating_sub(1)..(r + 2).min(rows) {
+                for cc in c.saturating_sub(1)..(c + 2).min(cols) {
+                    if bits[rr * cols + cc] {
+                        on = true;
+                    } else {
+                        off = true;
+                    }
+                }
+            }
+            edge[r * cols + c] = on && off;
+        }
+    }
+}
+
+/// Splits a recording into alternating `block_s` blocks: (fit frames, held-out frames).
+pub(super) fn split(
     trace: &WorldTrace,
     measured: &[TaxelMap],
-    rate_hz: f64,
-    baseline: &SensorModel,
-    config: &DiagnosisConfig,
-) -> Result<Diagnosis> {
+    block_s: f64,
+) -> Result<(Vec<usize>, Vec<usize>)> {
     if measured.len() != trace.len() {
         return Err(EnvError::Size {
             what: "measured maps",
@@ -468,26 +601,25 @@ pub fn diagnose(
             got: measured.len(),
         });
     }
-    if !(config.block_s > 0.0 && config.block_s.is_finite()) {
+    if !(block_s > 0.0 && block_s.is_finite()) {
         return Err(EnvError::InvalidConfig {
             name: "block_s",
-            value: config.block_s,
+            value: block_s,
             reason: "must be > 0",
         });
     }
     let layout = locotouch_tactile::SensorLayout::go1_back();
-    let (rows, cols) = (layout.rows, layout.cols);
-    if let Some(m) = measured.iter().find(|m| m.bits().len() != rows * cols) {
+    if let Some(m) = measured.iter().find(|m| m.bits().len() != layout.len()) {
         return Err(EnvError::Size {
             what: "measured map",
-            expected: rows * cols,
+            expected: layout.len(),
             got: m.bits().len(),
         });
     }
     let t_start = trace.t_s.first().copied().unwrap_or(0.0);
     let (mut fit_frames, mut holdout_frames) = (Vec::new(), Vec::new());
     for (k, t) in trace.t_s.iter().enumerate() {
-        if (((t - t_start) / config.block_s).floor() as i64) % 2 == 0 {
+        if (((t - t_start) / block_s).floor() as i64) % 2 == 0 {
             fit_frames.push(k);
         } else {
             holdout_frames.push(k);
@@ -500,6 +632,56 @@ pub fn diagnose(
             reason: "needs at least two blocks (fit and held out)",
         });
     }
+    Ok((fit_frames, holdout_frames))
+}
+
+/// Refits the calibration (footprint, threshold) of `base` with `effects` in place.
+fn recalibrate(
+    base: &mut SensorModel,
+    effects: &[SensorEffect],
+    nominal: &SensorModel,
+    data: &Data,
+    config: &DiagnosisConfig,
+) -> Result<()> {
+    let refit = super::calibrate::fit(
+        &base.with_all(effects),
+        nominal,
+        data.trace,
+        data.measured,
+        &data.fit_frames,
+        &config.calibration,
+    )?;
+    base.footprint_x_m = refit.footprint_x_m;
+    base.footprint_y_m = refit.footprint_y_m;
+    base.threshold_n = refit.threshold_n;
+    Ok(())
+}
+
+/// Paired held-out gain of `with` over `without` (mean per-frame gap difference) and its
+/// standard error.
+fn paired_gain(without: &[TaxelMap], with: &[TaxelMap], data: &Data) -> (f64, f64) {
+    let a = frame_gaps(without, data.measured, &data.holdout_frames);
+    let b = frame_gaps(with, data.measured, &data.holdout_frames);
+    let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| x - y).collect();
+    (mean(&d), sd(&d) / (d.len().max(1) as f64).sqrt())
+}
+
+/// Diagnoses `measured` maps (one per frame of `trace`) against the `baseline` model.
+///
+/// With [`DiagnosisConfig::calibrate`] (the default) the baseline's footprint and threshold
+/// are first fitted to the recording ([`Diagnosis::calibration`]); `contact_spread` and
+/// `threshold_scale` are then part of the calibration, not effects. Pass a model calibrated
+/// on a healthy recording of the same skin with `calibrate: false` to judge them as effects.
+pub fn diagnose(
+    trace: &WorldTrace,
+    measured: &[TaxelMap],
+    rate_hz: f64,
+    baseline: &SensorModel,
+    config: &DiagnosisConfig,
+) -> Result<Diagnosis> {
+    let (fit_frames, holdout_frames) = split(trace, measured, config.block_s)?;
+    let layout = locotouch_tactile::SensorLayout::go1_back();
+    let (rows, cols) = (layout.rows, layout.cols);
     let data = Data {
         trace,
         measured,
@@ -509,14 +691,37 @@ pub fn diagnose(
         cols,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut model = baseline.clone().validated(rows, cols)?;
+    let nominal = baseline.clone().validated(rows, cols)?;
+    let base_maps = render(&nominal, trace)?;
+    let gap_nominal = mean(&frame_gaps(&base_maps, measured, &data.holdout_frames));
+    // Calibration first: the skin's footprint and threshold.
+    let mut base_model = if config.calibrate {
+        super::calibrate::fit(
+            &nominal,
+            &nominal,
+            trace,
+            measured,
+            &data.fit_frames,
+            &config.calibration,
+        )?
+    } else {
+        nominal.clone()
+    };
+    let mut model = base_model.clone();
     let mut current = render(&model, trace)?;
-    let base_maps = current.clone();
+    let calibrated_maps = current.clone();
     let mut effects: Vec<SensorEffect> = Vec::new();
     let mut steps = Vec::new();
     let mut rejected = Vec::new();
-    let mut unexplained = false;
-    let library: Vec<EffectKind> = config.library.clone();
+    let library: Vec<EffectKind> = config
+        .library
+        .iter()
+        .copied()
+        .filter(|k| {
+            !(config.calibrate
+                && matches!(k, EffectKind::ContactSpread | EffectKind::ThresholdScale))
+        })
+        .collect();
 
     for _ in 0..config.max_effects {
         let l0 = counts(&current, measured, &data.fit_frames).log_likelihood();
@@ -570,11 +775,7 @@ pub fn diagnose(
         rejected.clear();
         let mut accepted = None;
         for cand in best {
-            let gaps_new = frame_gaps(&cand.maps, measured, &data.holdout_frames);
-            let gaps_old = frame_gaps(&current, measured, &data.holdout_frames);
-            let diffs: Vec<f64> = gaps_old.iter().zip(&gaps_new).map(|(a, b)| a - b).collect();
-            let gain = mean(&diffs);
-            let se = sd(&diffs) / (diffs.len() as f64).sqrt();
+            let (gain, se) = paired_gain(&current, &cand.maps, &data);
             let excess = (gap_now - floor.0).max(1e-12);
             let explains = gain / excess;
             let reason = if cand.lr <= critical {
@@ -625,10 +826,13 @@ pub fn diagnose(
         });
         effects.push(cand.effect);
         // Joint refinement: every accepted continuous parameter again, with the others in
-        // place, so that a parameter error of one effect is not absorbed by the next.
-        let base_model = baseline.clone().validated(rows, cols)?;
+        // place, so that a parameter error of one effect is not absorbed by the next; then the
+        // calibration again with the effects in place.
         for i in 0..effects.len() {
             refine_accepted(&base_model, &mut effects, i, &data)?;
+        }
+        if config.calibrate {
+            recalibrate(&mut base_model, &effects, &nominal, &data, config)?;
         }
         model = base_model.with_all(&effects);
         current = render(&model, trace)?;
@@ -638,24 +842,160 @@ pub fn diagnose(
         }
     }
 
-    // What is left: a flip rate, structure, or nothing.
-    let mut residual_after = data.residual(&current, &data.holdout_frames, rate_hz);
+    // A latency and a row scan skew both delay the rows where the object lies: a skew of s
+    // looks like a latency of s (r - 1) over the rows r of the contact. The greedy search
+    // takes whichever scores first and, on top of a latency, every skew adds delay twice. So
+    // a found latency is tried against a skew that takes over its mean delay (the latency
+    // reduced by s (r - 1) at the contact's mean row, refined), and the pair is kept when it
+    // beats the latency alone on the fit half by the chi^2 0.1 % point and on held-out data.
+    if library.contains(&EffectKind::RowScanSkew)
+        && !effects
+            .iter()
+            .any(|e| matches!(e, SensorEffect::RowScanSkew { .. }))
+        && let Some(li) = effects
+            .iter()
+            .position(|e| matches!(e, SensorEffect::Latency { .. }))
+        && let SensorEffect::Latency { seconds: lat } = effects[li]
+    {
+        let (mut rows_sum, mut rows_n) = (0.0f64, 0.0f64);
+        for &k in &data.fit_frames {
+            for (t, b) in current[k].bits().iter().enumerate() {
+                if *b {
+                    rows_sum += (t / cols) as f64;
+                    rows_n += 1.0;
+                }
+            }
+        }
+        let mean_row0 = if rows_n > 0.0 { rows_sum / rows_n } else { 0.0 };
+        let l_now = counts(&current, measured, &data.fit_frames).log_likelihood();
+        let mut best: Option<(f64, Vec<SensorEffect>, Vec<TaxelMap>)> = None;
+        for (_, skew) in EffectKind::RowScanSkew.grid(&model, rows, cols, rate_hz) {
+            let SensorEffect::RowScanSkew { seconds_per_row } = skew else {
+                continue;
+            };
+            let mut trial = effects.clone();
+            let rest = (lat - seconds_per_row * mean_row0).max(0.0);
+            trial[li] = SensorEffect::Latency {
+                seconds: rest.max(1e-4),
+            };
+            trial.push(skew);
+            for _ in 0..2 {
+                for j in 0..trial.len() {
+                    refine_accepted(&base_model, &mut trial, j, &data)?;
+                }
+            }
+            let maps = render(&base_model.with_all(&trial), trace)?;
+            let l = counts(&maps, measured, &data.fit_frames).log_likelihood();
+            if best.as_ref().is_none_or(|b| l > b.0) {
+                best = Some((l, trial, maps));
+            }
+        }
+        if let Some((l, trial, maps)) = best {
+            let (gain, se) = paired_gain(&current, &maps, &data);
+            if 2.0 * (l - l_now) > CHI2_1_P001 && gain > 2.0 * se {
+                let before = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+                let skew = trial[trial.len() - 1];
+                effects = trial;
+                for (st, e) in steps.iter_mut().zip(&effects) {
+                    st.effect = *e;
+                }
+                steps.push(Step {
+                    effect: skew,
+                    lr: 2.0 * (l - l_now),
+                    critical_lr: CHI2_1_P001,
+                    holdout_gap_before: before,
+                    holdout_gap_after: mean(&frame_gaps(&maps, measured, &data.holdout_frames)),
+                });
+                model = base_model.with_all(&effects);
+                current = maps;
+            }
+        }
+    }
+
+    // The final model keeps every effect whose held-out paired gain holds in it: each effect
+    // is removed in turn (the others and the calibration in place) and kept when the held-out
+    // gap rises by more than twice its standard error. The weakest failing one goes first.
+    let mut dropped = Vec::new();
+    loop {
+        let mut weakest: Option<(usize, f64, f64, Vec<SensorEffect>, SensorModel)> = None;
+        for i in 0..effects.len() {
+            let mut others: Vec<SensorEffect> = effects
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, e)| *e)
+                .collect();
+            // The others and the calibration refitted without it (a latency takes back what
+            // a skew or a hysteresis had taken; each pass searches +-20 %).
+            let mut base = base_model.clone();
+            for pass in 0..3 {
+                for j in 0..others.len() {
+                    refine_accepted(&base, &mut others, j, &data)?;
+                }
+                if config.calibrate && pass < 2 {
+                    recalibrate(&mut base, &others, &nominal, &data, config)?;
+                }
+            }
+            let without = render(&base.with_all(&others), trace)?;
+            let (gain, se) = paired_gain(&without, &current, &data);
+            if gain <= 2.0 * se
+                && weakest
+                    .as_ref()
+                    .is_none_or(|w| gain - 2.0 * se < w.1 - 2.0 * w.2)
+            {
+                weakest = Some((i, gain, se, others, base));
+            }
+        }
+        let Some((i, gain, se, others, base)) = weakest else {
+            break;
+        };
+        base_model = base;
+        // `steps` and `effects` are parallel lists (one step per accepted effect).
+        effects = others;
+        let st = steps.remove(i);
+        dropped.push((
+            st,
+            format!(
+                "its held-out gain in the final model, {gain:.5}, is not above 2 SE = {:.5}",
+                2.0 * se
+            ),
+        ));
+        for (st, e) in steps.iter_mut().zip(&effects) {
+            st.effect = *e;
+        }
+        model = base_model.with_all(&effects);
+        current = render(&model, trace)?;
+    }
+
+    // What is left: a flip rate, structure, a model-form floor, or nothing. The contact's
+    // edge (where a contact model of another form disagrees) is judged apart: its excess over
+    // the flips is the model-form floor; the readings away from it decide whether structure
+    // remains.
     let mut floor = noise_floor(&model, &current, &data, config.bootstrap.min(30), &mut rng);
-    let gap_after_now = mean(&frame_gaps(&current, measured, &data.holdout_frames));
-    let se_gap = sd(&frame_gaps(&current, measured, &data.holdout_frames))
-        / (data.holdout_frames.len() as f64).sqrt();
-    let structured = residual_after.taxel_dispersion_z > config.structure_z
-        || residual_after.persistence_z > config.structure_z;
-    let excess = gap_after_now - floor.0;
-    let significant = excess > 4.0 * se_gap.max(floor.1) && excess > 0.1 * floor.0;
-    if significant && !structured {
+    let mut residual_after =
+        data.residual(&current, &data.holdout_frames, rate_hz, model.flip_rate);
+    let mut gap_after_now = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+    let off = &residual_after;
+    let off_se = (model.flip_rate.max(1e-6) / off.off_edge_readings.max(1.0)).sqrt();
+    let off_excess = off.off_edge_rate - model.flip_rate;
+    let off_significant = off_excess > 4.0 * off_se && off_excess > 0.1 * model.flip_rate;
+    let structured =
+        off.taxel_dispersion_z > config.structure_z || off.persistence_z > config.structure_z;
+    // Edge disagreement that grows with the object's speed is a timing effect, not the
+    // contact's form.
+    let speed_dependent = off.edge_rate_fast > 2.0 * off.edge_rate_slow + 0.02;
+    let mut unexplained = false;
+    if off_significant && !structured {
         if library.contains(&EffectKind::RandomFlips) {
-            // Unstructured excess: the flip rate. Estimate it on the fit half, over live taxels.
+            // Unstructured excess: the flip rate, estimated away from the contact's edge on
+            // the fit half's live taxels.
             let renderer = SensorRenderer::new(model.clone())?;
+            let mut edge = vec![false; data.taxels];
             let (mut flips, mut live) = (0usize, 0usize);
             for &k in &data.fit_frames {
+                contact_edges(current[k].bits(), rows, cols, &mut edge);
                 for (t, (a, b)) in current[k].bits().iter().zip(measured[k].bits()).enumerate() {
-                    if !renderer.is_dead(t) {
+                    if !renderer.is_dead(t) && !edge[t] {
                         live += 1;
                         flips += usize::from(a != b);
                     }
@@ -674,63 +1014,86 @@ pub fn diagnose(
                 holdout_gap_before: before,
                 holdout_gap_after: before,
             });
+            residual_after =
+                data.residual(&current, &data.holdout_frames, rate_hz, model.flip_rate);
         } else {
             unexplained = true;
         }
-    } else if significant && structured {
+    } else if (off_significant && structured) || speed_dependent {
         unexplained = true;
     }
-    // With structure left unexplained, an accepted effect is named only if it removed at least
-    // half of the excess present when it was added; the others are partial matches.
-    let mut partial = Vec::new();
-    let mut gap_after_now = gap_after_now;
-    if unexplained {
-        let keep: Vec<bool> = steps
+    gap_after_now = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+    let model_form_floor = if unexplained && speed_dependent {
+        0.0
+    } else {
+        residual_after.edge_excess
+    };
+    // With structure left unexplained, an effect that removed less than half of the excess
+    // present when it was added is a partial match: kept in the model (its held-out gain
+    // holds), but not claimed as the explanation.
+    let partial: Vec<Step> = if unexplained {
+        steps
             .iter()
-            .map(|st| {
-                let excess = st.holdout_gap_before - floor.0;
-                st.lr.is_nan()
-                    || (excess > 0.0
-                        && (st.holdout_gap_before - st.holdout_gap_after) >= 0.5 * excess)
+            .filter(|st| {
+                let excess = st.holdout_gap_before - floor.0 - model_form_floor;
+                let explained_half =
+                    excess > 0.0 && (st.holdout_gap_before - st.holdout_gap_after) >= 0.5 * excess;
+                !(st.lr.is_nan() || explained_half)
             })
-            .collect();
-        if keep.iter().any(|k| !k) {
-            let (kept, dropped): (Vec<_>, Vec<_>) =
-                steps.into_iter().zip(keep).partition(|(_, k)| *k);
-            steps = kept.into_iter().map(|(st, _)| st).collect();
-            partial = dropped.into_iter().map(|(st, _)| st).collect();
-            effects = steps.iter().map(|st| st.effect).collect();
-            model = baseline.clone().validated(rows, cols)?.with_all(&effects);
-            current = render(&model, trace)?;
-            floor = noise_floor(&model, &current, &data, config.bootstrap.min(30), &mut rng);
-            gap_after_now = mean(&frame_gaps(&current, measured, &data.holdout_frames));
-        }
-    }
-    residual_after = data.residual(&current, &data.holdout_frames, rate_hz);
-    let gap_before = mean(&frame_gaps(&base_maps, measured, &data.holdout_frames));
-    let residual_before = data.residual(&base_maps, &data.holdout_frames, rate_hz);
+            .cloned()
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let gap_before = gap_nominal;
+    let residual_before =
+        data.residual(&base_maps, &data.holdout_frames, rate_hz, nominal.flip_rate);
+    let calibration = config.calibrate.then(|| {
+        let mut cal_model = base_model.clone();
+        cal_model.flip_rate = nominal.flip_rate;
+        let gap_cal = mean(&frame_gaps(
+            &calibrated_maps,
+            measured,
+            &data.holdout_frames,
+        ));
+        super::calibrate::report(
+            cal_model,
+            &nominal,
+            gap_nominal,
+            gap_cal,
+            &config.calibration,
+        )
+    });
     let verdict = verdict_text(
         &effects,
         gap_before,
         gap_after_now,
         floor,
+        model_form_floor,
         unexplained,
         &rejected,
         &partial,
         &residual_after,
+        calibration.as_ref(),
     );
     Ok(Diagnosis {
         gap_before,
         gap_after: gap_after_now,
         noise_floor: floor.0,
         noise_floor_sd: floor.1,
+        model_form_floor,
         effects,
         unexplained,
         steps,
         rejected,
         partial,
+        dropped: dropped
+            .into_iter()
+            .map(|(step, reason)| Dropped { step, reason })
+            .collect(),
         residual_after,
         residual_before,
+        calibration,
         model,
         verdict,
     })
@@ -955,38 +1318,70 @@ fn verdict_text(
     gap_before: f64,
     gap_after: f64,
     floor: (f64, f64),
+    model_form_floor: f64,
     unexplained: bool,
     rejected: &[Rejected],
     partial: &[Step],
     residual: &Residual,
+    calibration: Option<&Calibration>,
 ) -> String {
     let pct = |x: f64| format!("{:.2} %", 100.0 * x);
-    let mut s = if effects.is_empty() && unexplained {
-        format!(
-            "No effect of the library explains the disagreement: held-out {} against {} expected from sensor noise.",
+    let mut s = String::new();
+    if let Some(c) = calibration {
+        s.push_str(&format!(
+            "Calibration: footprint {:.1} x {:.1} mm ({:.2} x {:.2} of the nominal), threshold {:.3} N ({:.2} x); held-out {} -> {}.",
+            1e3 * c.model.footprint_x_m,
+            1e3 * c.model.footprint_y_m,
+            c.footprint_scale[0],
+            c.footprint_scale[1],
+            c.model.threshold_n,
+            c.threshold_scale,
+            pct(c.gap_nominal),
+            pct(c.gap_calibrated)
+        ));
+        if !c.far_from_nominal.is_empty() {
+            let far: Vec<String> = c
+                .far_from_nominal
+                .iter()
+                .map(|(n, x)| format!("{n} {x:.2} x"))
+                .collect();
+            s.push_str(&format!(
+                " Far from the nominal model: {} (this skin's contact differs from the model's; a wider or narrower contact spread hides here).",
+                far.join(", ")
+            ));
+        }
+        s.push(' ');
+    }
+    let floors = format!(
+        "sensor noise {} +- {}, model form {}",
+        pct(floor.0),
+        pct(floor.1),
+        pct(model_form_floor)
+    );
+    if effects.is_empty() && unexplained {
+        s.push_str(&format!(
+            "No effect of the library explains the disagreement: held-out {} -> {} (floors: {floors}).",
             pct(gap_before),
-            pct(floor.0)
-        )
+            pct(gap_after),
+        ));
     } else if effects.is_empty() {
-        format!(
-            "No missing effect detected: held-out disagreement {} against {} expected from sensor noise.",
+        s.push_str(&format!(
+            "No missing effect detected: held-out {} -> {} (floors: {floors}).",
             pct(gap_before),
-            pct(floor.0)
-        )
+            pct(gap_after),
+        ));
     } else {
         let names: Vec<String> = effects
             .iter()
             .map(|e| serde_json::to_string(e).unwrap_or_else(|_| e.name().to_string()))
             .collect();
-        format!(
-            "Missing effect(s), in the order added: {}. Held-out disagreement {} -> {} (noise floor {} +- {}).",
+        s.push_str(&format!(
+            "Missing effect(s), in the order added: {}. Held-out disagreement {} -> {} (floors: {floors}).",
             names.join(", "),
             pct(gap_before),
             pct(gap_after),
-            pct(floor.0),
-            pct(floor.1)
-        )
-    };
+        ));
+    }
     if unexplained {
         let (row, rate) = residual
             .per_row
@@ -1001,16 +1396,20 @@ fn verdict_text(
             .max_by(|a, b| a.1.total_cmp(b.1))
             .map_or((0, 0.0), |(i, r)| (i + 1, *r));
         s.push_str(&format!(
-            " A structured disagreement remains that no candidate explains (per-taxel dispersion z = {:.1}, persistence z = {:.1}; worst row {row} at {}, worst column {col} at {}; {:.0} % of it is measured-on/model-off).",
+            " A structured disagreement remains that no candidate explains (away from the contact's edge: {} against {} noise, dispersion z = {:.1}, persistence z = {:.1}; at the edge {} when the object is slow, {} when fast; worst row {row} at {}, worst column {col} at {}; {:.0} % of it is measured-on/model-off).",
+            pct(residual.off_edge_rate),
+            pct(floor.0),
             residual.taxel_dispersion_z,
             residual.persistence_z,
+            pct(residual.edge_rate_slow),
+            pct(residual.edge_rate_fast),
             pct(rate),
             pct(crate_),
             100.0 * residual.measured_on_share
         ));
         if let Some(p) = partial.first() {
             s.push_str(&format!(
-                " Closest partial match: {} (held-out {} -> {}; not named as the cause).",
+                " Partial explanation, kept: {} (held-out {} -> {}).",
                 serde_json::to_string(&p.effect).unwrap_or_default(),
                 pct(p.holdout_gap_before),
                 pct(p.holdout_gap_after)

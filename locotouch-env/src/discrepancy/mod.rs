@@ -11,9 +11,23 @@
 //! - [`generate_measured`]: the test generator that writes "measured" recordings from a truth
 //!   model with hidden effects;
 //! - [`gap`]: the per-frame disagreement figure of the report;
-//! - [`diagnose`]: model selection over the library (two-rate flip likelihood, bootstrap
-//!   critical value, held-out gate, flip-rate and residual-structure checks), returning a
-//!   [`Diagnosis`] with `gap_before`, `gap_after`, `noise_floor`, `effects` and `unexplained`.
+//! - [`calibrate`]: the baseline's free parameters (footprint per axis, threshold) fitted to a
+//!   skin, reported apart from the effects ([`Calibration`], with what is far from nominal);
+//! - [`diagnose`]: calibration first (unless the baseline is already a calibration), then
+//!   model selection over the library (two-rate flip likelihood, bootstrap critical value,
+//!   held-out gate, flip-rate and residual-structure checks), returning a [`Diagnosis`] with
+//!   `gap_before`, `gap_after`, `noise_floor`, `model_form_floor`, `calibration`, `effects`
+//!   and `unexplained`.
+//!
+//! Real skins are not the model: after calibration a structured misfit remains at the
+//! contact's edge (the contact mechanics differ), static and independent of the object's
+//! speed. The diagnosis reports it as the model-form floor and judges structure away from the
+//! edge, so "nothing missing" and "unexplained" keep their meaning on data the renderer did not
+//! make. Every effect whose held-out gain holds in the final model stays in it (each is
+//! removed in turn, the others refitted, and kept when the held-out gap rises beyond two
+//! standard errors); "partial" describes an explanation, it never drops a component. The
+//! workspace's `tests` crate holds two independent skin generators with contact mechanics of
+//! their own (`locotouch_tests::skins`) and the confusion table on them.
 //!
 //!
 //! The dynamics tier (feature `sim`): [`DynamicsModel`] and [`DynamicsEffect`]
@@ -34,20 +48,26 @@
 //!     .into_iter()
 //!     .map(|f| f.taxels)
 //!     .collect();
-//! let config = DiagnosisConfig { bootstrap: 10, ..DiagnosisConfig::default() };
+//! // The recording is the renderer's own skin, so the baseline is its calibration already
+//! // (on a real skin, leave `calibrate` on, or calibrate on a healthy recording first).
+//! let config = DiagnosisConfig { bootstrap: 10, calibrate: false, ..DiagnosisConfig::default() };
 //! let d = diagnose(&trace, &maps, 100.0, &SensorModel::baseline(), &config)?;
 //! assert_eq!(d.effects, [SensorEffect::DeadRow { row: 9 }]);
 //! assert!(!d.unexplained);
 //! # Ok::<(), locotouch_env::EnvError>(())
 //! ```
 
+mod calibrate;
 mod diagnose;
 #[cfg(feature = "sim")]
 mod dynamics;
 mod fit;
 mod sensor;
 
-pub use diagnose::{Diagnosis, DiagnosisConfig, EffectKind, Rejected, Residual, Step, diagnose};
+pub use calibrate::{Calibration, CalibrationConfig, calibrate};
+pub use diagnose::{
+    Diagnosis, DiagnosisConfig, Dropped, EffectKind, Rejected, Residual, Step, diagnose,
+};
 #[cfg(feature = "sim")]
 pub use dynamics::{
     DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, diagnose_dynamics,
@@ -55,6 +75,7 @@ pub use dynamics::{
 };
 pub use fit::Agreement;
 
+#[cfg(feature = "sim")]
 pub(crate) use sensor::add_crosstalk;
 pub use sensor::{
     SensorEffect, SensorModel, SensorRenderer, WorldTrace, gap, generate_measured, scripted_trace,

@@ -489,16 +489,30 @@ impl SensorRenderer {
 
     /// The noise-free maps of every frame of `trace` (every stage but the flips).
     pub fn render_noise_free(&mut self, trace: &WorldTrace) -> Result<Vec<TaxelMap>> {
-        let (rows, cols) = (self.layout.rows, self.layout.cols);
         let forces = self.render_forces(trace)?;
+        self.maps_from_forces(&forces, self.model.threshold_n)
+    }
+
+    /// The threshold stage and the dead lines on forces from [`SensorRenderer::render_forces`],
+    /// at `threshold_n` instead of the model's (with the model's hysteresis band): a threshold
+    /// scan re-uses one force replay.
+    pub fn maps_from_forces(&self, forces: &[Vec<f64>], threshold_n: f64) -> Result<Vec<TaxelMap>> {
+        let (rows, cols) = (self.layout.rows, self.layout.cols);
         let (on, off) = (
-            self.model.threshold_n * (1.0 + self.model.hysteresis),
-            self.model.threshold_n * (1.0 - self.model.hysteresis),
+            threshold_n * (1.0 + self.model.hysteresis),
+            threshold_n * (1.0 - self.model.hysteresis),
         );
         let mut state = vec![false; rows * cols];
         let mut out = Vec::with_capacity(forces.len());
         for f in forces {
-            for (s, x) in state.iter_mut().zip(&f) {
+            if f.len() != rows * cols {
+                return Err(EnvError::Size {
+                    what: "taxel forces",
+                    expected: rows * cols,
+                    got: f.len(),
+                });
+            }
+            for (s, x) in state.iter_mut().zip(f) {
                 *s = if *s { *x > off } else { *x > on };
             }
             let mut map = TaxelMap::from_bits(rows, cols, state.clone()).map_err(tactile)?;
