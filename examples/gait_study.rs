@@ -49,8 +49,9 @@ fn main() -> Result<(), Error> {
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for e in &args.evals {
+        // The last `=` splits: a label may hold one ("gamma = 1"), a path does not.
         let (label, path) = e
-            .split_once('=')
+            .rsplit_once('=')
             .ok_or_else(|| format!("--eval `{e}`: expected label=path"))?;
         let text = std::fs::read_to_string(path).map_err(|err| format!("{path}: {err}"))?;
         let v: Value = serde_json::from_str(&text).map_err(|err| format!("{path}: {err}"))?;
