@@ -8,7 +8,11 @@ use locotouch_env::discrepancy::{
 };
 
 fn run(truth: &DynamicsModel, seed: u64) -> DynamicsDiagnosis {
-    let (_, frames) = generate_dynamics(truth, 6.0, seed).unwrap();
+    run_for(truth, seed, 6.0)
+}
+
+fn run_for(truth: &DynamicsModel, seed: u64, seconds: f64) -> DynamicsDiagnosis {
+    let (_, frames) = generate_dynamics(truth, seconds, seed).unwrap();
     let d = diagnose_dynamics(
         &frames,
         &DynamicsModel::default(),
@@ -63,7 +67,9 @@ fn compliant_feet_are_named_as_foot_compliance() {
     let truth = DynamicsModel::default().with(&DynamicsEffect::FootCompliance {
         early_touchdown_m: 0.008,
     });
-    let d = run(&truth, 5);
+    // 12 s: with the rotors' inertia in the model, 8 mm of compliance is within the floor of
+    // 6 s of stepping (the rotor model's first step after each reset is an equilibrium guess).
+    let d = run_for(&truth, 5, 12.0);
     assert_eq!(names(&d).first(), Some(&"foot_compliance"), "{}", d.verdict);
     assert!(
         (d.model.foot_radius_offset_m - 0.008).abs() <= 0.0021,
@@ -73,9 +79,35 @@ fn compliant_feet_are_named_as_foot_compliance() {
 }
 
 #[test]
-fn slippery_feet_are_named_as_foot_friction() {
+fn slippery_feet_are_calibrated_apart_and_named_against_a_given_calibration() {
     let truth = DynamicsModel::default().with(&DynamicsEffect::FootFriction { coefficient: 0.3 });
+    // Calibrating on the recording itself: the friction is the calibration, far from nominal.
     let d = run(&truth, 6);
+    let c = d.calibration.as_ref().unwrap();
+    assert!((c.foot_friction - 0.3).abs() <= 0.11, "{}", d.verdict);
+    assert!(c.far_from_nominal, "{}", d.verdict);
+    assert!(!names(&d).contains(&"foot_friction"), "{}", d.verdict);
+    // Against a baseline calibrated elsewhere (here: the nominal robot), it is an effect.
+    let (_, frames) = generate_dynamics(&truth, 6.0, 6).unwrap();
+    let d = diagnose_dynamics(
+        &frames,
+        &DynamicsModel::default(),
+        &DynamicsDiagnosisConfig {
+            calibrate: false,
+            ..DynamicsDiagnosisConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(d.calibration.is_none());
     assert_eq!(names(&d).first(), Some(&"foot_friction"), "{}", d.verdict);
     assert!((d.model.foot_friction - 0.3).abs() <= 0.11, "{}", d.verdict);
+}
+
+#[test]
+fn lighter_rotors_are_named_as_rotor_inertia() {
+    let truth = DynamicsModel::default().with(&DynamicsEffect::RotorInertia { kg_m2: 0.0 });
+    let d = run(&truth, 7);
+    assert_eq!(names(&d).first(), Some(&"rotor_inertia"), "{}", d.verdict);
+    assert!(d.model.armature_kg_m2 <= 0.005, "{}", d.verdict);
+    assert!(!names(&d).contains(&"actuator_latency"), "{}", d.verdict);
 }

@@ -506,3 +506,110 @@ fn a_hardware_in_the_loop_step_runs_the_skin() {
         "the skin reads the cylinder"
     );
 }
+
+/// Time of the first peak of joint `joint` released from home towards home + 0.1 rad under kp
+/// 25, kd 0, every other joint held by kp 300, kd 3, no gravity, the trunk free at 1 m.
+fn first_peak_s(armature_kg_m2: f32, joint: usize) -> f32 {
+    use locotouch_env::world::MotorCommand;
+    let dt = 0.0005;
+    let mut w = World::go1(PhysicsConfig {
+        dt_s: dt,
+        gravity_m_s2: 0.0,
+        torque_limit_nm: None,
+        armature_kg_m2: [armature_kg_m2; 3],
+        ..PhysicsConfig::default()
+    })
+    .unwrap();
+    let home = default_joint_pos();
+    w.place_robot([0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0], &home, [0.0; 3])
+        .unwrap();
+    let commands: [MotorCommand; 12] = std::array::from_fn(|k| MotorCommand {
+        q_rad: home[k] + if k == joint { 0.1 } else { 0.0 },
+        kp: if k == joint { 25.0 } else { 300.0 },
+        kd: if k == joint { 0.0 } else { 3.0 },
+        ..MotorCommand::default()
+    });
+    let mut last = 0.0;
+    for i in 0..4000 {
+        w.step_motors(&commands).unwrap();
+        let x = w.robot_state().q[joint] - home[joint];
+        if x < last && i > 10 {
+            return i as f32 * dt;
+        }
+        last = x;
+    }
+    f32::NAN
+}
+
+#[test]
+fn rotor_inertia_slows_a_released_leg_as_mujocos_armature_does() {
+    // Golden values: `locotouch-env/scripts/armature_golden.py` (MuJoCo 4.0.1, the same model
+    // file and experiment; MuJoCo's armature is exact in its generalised mass matrix).
+    for (joint, name, golden_0, golden_1) in [
+        (2, "calf", 0.0455, 0.0775),
+        (1, "thigh", 0.0800, 0.1015),
+        (0, "hip", 0.0730, 0.0965),
+    ] {
+        let (t0, t1) = (first_peak_s(0.0, joint), first_peak_s(0.01, joint));
+        eprintln!(
+            "{name}: no armature {t0:.4} s (MuJoCo {golden_0}), 0.01: {t1:.4} s (MuJoCo {golden_1})"
+        );
+        assert!(
+            (t0 / golden_0 - 1.0).abs() < 0.03,
+            "{name} without rotor: {t0}"
+        );
+        assert!(
+            (t1 / golden_1 - 1.0).abs() < 0.03,
+            "{name} with rotor: {t1}"
+        );
+    }
+}
+
+#[test]
+fn with_rotor_inertia_the_robot_stands_and_survives_random_actions() {
+    let config = PhysicsConfig {
+        armature_kg_m2: [0.01; 3],
+        ..PhysicsConfig::default()
+    };
+    let mut w = World::go1(config.clone()).unwrap();
+    let t = default_joint_pos();
+    for _ in 0..1000 {
+        w.step(&t).unwrap();
+    }
+    let s = w.robot_state();
+    assert!(s.base_pos_w[2] > 0.18, "base sank to {}", s.base_pos_w[2]);
+    assert!(tilt_rad(s.base_quat_wxyz) < 0.3);
+    assert!(
+        s.dq.iter().all(|v| v.abs() < 0.05),
+        "still moving: {:?}",
+        s.dq
+    );
+    // Without rotors it settles to a stance of nearly the same height (the rotors change the
+    // motion, not the statics; the feet's final places depend on how it settled).
+    let mut w0 = World::go1(PhysicsConfig::default()).unwrap();
+    for _ in 0..1000 {
+        w0.step(&t).unwrap();
+    }
+    let s0 = w0.robot_state();
+    assert!(
+        (s.base_pos_w[2] - s0.base_pos_w[2]).abs() < 0.02,
+        "height {} against {}",
+        s.base_pos_w[2],
+        s0.base_pos_w[2]
+    );
+    // Random targets every 20 ms for 20 s: finite, within the limits.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let ranges = w.joint_ranges();
+    let mut targets = t;
+    for i in 0..4000 {
+        if i % 4 == 0 {
+            targets = std::array::from_fn(|k| t[k] + rng.random_range(-1.0..1.0));
+        }
+        w.step(&targets).unwrap();
+        assert!(w.is_finite(), "step {i}");
+        let s = w.robot_state();
+        for k in 0..12 {
+            assert!(s.q[k] > ranges[k].0 - 0.3 && s.q[k] < ranges[k].1 + 0.3);
+        }
+    }
+}

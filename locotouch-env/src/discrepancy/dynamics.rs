@@ -25,7 +25,8 @@ use rand_chacha::ChaCha8Rng;
 use rapier3d::math::{Rotation, Vector};
 
 /// The dynamics model a rollout runs: the Go1 world with these changes. Defaults are the
-/// simulator's own (no actuator delay, the model file's feet, foot friction 0.8, no added mass).
+/// model file's robot (no actuator delay, its feet, foot friction 0.8, no added mass, its
+/// rotor inertia 0.01 kg m^2 on every joint, as a real Go1 has rotors).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DynamicsModel {
@@ -37,6 +38,9 @@ pub struct DynamicsModel {
     pub foot_friction: f64,
     /// Mass added to the trunk, kg. Default 0.
     pub base_mass_delta_kg: f64,
+    /// Reflected rotor inertia of every joint, kg m^2 (`PhysicsConfig::armature_kg_m2`).
+    /// Default 0.01, the model file's.
+    pub armature_kg_m2: f64,
 }
 
 impl Default for DynamicsModel {
@@ -46,6 +50,7 @@ impl Default for DynamicsModel {
             foot_radius_offset_m: 0.0,
             foot_friction: 0.8,
             base_mass_delta_kg: 0.0,
+            armature_kg_m2: 0.01,
         }
     }
 }
@@ -80,6 +85,11 @@ pub enum DynamicsEffect {
         /// Mass added to the trunk, kg.
         delta_kg: f64,
     },
+    /// The motors' rotors are heavier or lighter (the reflected inertia of every joint).
+    RotorInertia {
+        /// Reflected rotor inertia, kg m^2.
+        kg_m2: f64,
+    },
 }
 
 impl DynamicsEffect {
@@ -90,6 +100,7 @@ impl DynamicsEffect {
             Self::FootCompliance { .. } => "foot_compliance",
             Self::FootFriction { .. } => "foot_friction",
             Self::BaseMass { .. } => "base_mass",
+            Self::RotorInertia { .. } => "rotor_inertia",
         }
     }
 }
@@ -105,6 +116,7 @@ impl DynamicsModel {
             }
             DynamicsEffect::FootFriction { coefficient } => m.foot_friction = coefficient,
             DynamicsEffect::BaseMass { delta_kg } => m.base_mass_delta_kg = delta_kg,
+            DynamicsEffect::RotorInertia { kg_m2 } => m.armature_kg_m2 = kg_m2,
         }
         m
     }
@@ -121,6 +133,7 @@ impl DynamicsModel {
             velocity_limit_rad_s: [30.1, 30.1, 20.06],
             self_collisions: false,
             materials: MaterialCombine::MultiplyMax,
+            armature_kg_m2: [self.armature_kg_m2 as f32; 3],
             ..PhysicsConfig::default()
         })?;
         w.set_foot_material(self.foot_friction as f32, 0.0);
@@ -246,8 +259,61 @@ fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
     Ok(())
 }
 
+/// The mean error at each control step of the rollouts (index 0: the first step after the
+/// reset), to tell an error that is there at once and stays from one that grows.
+#[derive(Debug, Clone, Default)]
+struct ErrorProfile {
+    /// Per step of the segment: the summed error and how many segments.
+    by_step: Vec<(f64, f64)>,
+}
+
+impl ErrorProfile {
+    fn add(&mut self, step: usize, error: f64) {
+        if self.by_step.len() <= step {
+            self.by_step.resize(step + 1, (0.0, 0.0));
+        }
+        self.by_step[step].0 += error;
+        self.by_step[step].1 += 1.0;
+    }
+
+    /// The error a least-squares line through the profile gives at the reset (clamped to 0
+    /// and the profile's mean): the part present from the first step that does not build up.
+    fn intercept(&self) -> f64 {
+        let pts: Vec<(f64, f64)> = self
+            .by_step
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, n))| *n > 0.0)
+            .map(|(i, (s, n))| ((i + 1) as f64, s / n))
+            .collect();
+        if pts.is_empty() {
+            return 0.0;
+        }
+        let n = pts.len() as f64;
+        let (mx, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+        (my - slope * mx).clamp(0.0, my)
+    }
+}
+
 /// The error of one segment: rollout from `frames[k]` over `steps` control steps.
 fn segment_error(world: &mut World, frames: &[DynFrame], k: usize, steps: usize) -> Result<f64> {
+    segment_error_pooled(world, frames, k, steps, None)
+}
+
+/// [`segment_error`], adding each step's error to `profile` when given.
+fn segment_error_pooled(
+    world: &mut World,
+    frames: &[DynFrame],
+    k: usize,
+    steps: usize,
+    mut profile: Option<&mut ErrorProfile>,
+) -> Result<f64> {
     reset_to(world, &frames[k])?;
     // The delay line: the targets of the frames before, held over their physics steps.
     let past: Vec<[f32; NUM_JOINTS]> = frames[k.saturating_sub(4)..=k]
@@ -257,7 +323,7 @@ fn segment_error(world: &mut World, frames: &[DynFrame], k: usize, steps: usize)
     world.prime_targets(&past);
     let mut readout = ContactReadout::default();
     let mut err = 0.0;
-    for f in &frames[k + 1..=k + steps] {
+    for (i, f) in frames[k + 1..=k + steps].iter().enumerate() {
         let mut foot_max = [0.0f32; 4];
         for _ in 0..DECIMATION {
             world.step(&f.q_target)?;
@@ -278,7 +344,11 @@ fn segment_error(world: &mut World, frames: &[DynFrame], k: usize, steps: usize)
             .zip(f.foot_contact)
             .filter(|(m, c)| (**m > CONTACT_N) != *c)
             .count();
-        err += e / (2 * NUM_JOINTS) as f64 + contacts as f64 / 4.0;
+        let step_error = e / (2 * NUM_JOINTS) as f64 + contacts as f64 / 4.0;
+        if let Some(p) = profile.as_deref_mut() {
+            p.add(i, step_error);
+        }
+        err += step_error;
     }
     Ok(err / steps as f64)
 }
@@ -293,6 +363,13 @@ pub struct DynamicsDiagnosisConfig {
     pub max_effects: usize,
     /// Seed of the noise-floor recording.
     pub seed: u64,
+    /// Calibrate the feet's friction (default true): engines and real feet grip differently
+    /// from the model file's coefficient (MuJoCo's soft cone at 0.8 acts as about 0.6 here),
+    /// so the friction is fitted on the final model and reported apart as the calibration,
+    /// never as an effect. Set false when `baseline` already carries a calibration (fitted on
+    /// a healthy recording of the same robot): a friction that differs from it is then an
+    /// effect.
+    pub calibrate: bool,
 }
 
 impl Default for DynamicsDiagnosisConfig {
@@ -301,25 +378,49 @@ impl Default for DynamicsDiagnosisConfig {
             segment_steps: 10,
             max_effects: 3,
             seed: 0,
+            calibrate: true,
         }
     }
+}
+
+/// The engine-level parameters the dynamics tier fitted before diagnosing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DynamicsCalibration {
+    /// The fitted foot friction coefficient.
+    pub foot_friction: f64,
+    /// The baseline's.
+    pub nominal_foot_friction: f64,
+    /// Held-out gap of the calibrated baseline.
+    pub gap_calibrated: f64,
+    /// True when the fit is more than 1.5 times off the nominal either way: the feet (or the
+    /// floor) grip very differently from the model, a finding in itself.
+    pub far_from_nominal: bool,
 }
 
 /// What the dynamics diagnosis found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DynamicsDiagnosis {
-    /// Held-out gap of the baseline (mean normalised segment error).
+    /// Held-out gap of the baseline (mean normalised segment error), before calibration.
     pub gap_before: f64,
+    /// The calibration, when [`DynamicsDiagnosisConfig::calibrate`] asked for one; effects are
+    /// judged against the calibrated baseline.
+    pub calibration: Option<DynamicsCalibration>,
     /// Held-out gap of the final model.
     pub gap_after: f64,
     /// The gap the final model has against a recording it made itself with the same targets
     /// and measurement noise: what resets and noise alone leave.
     pub noise_floor: f64,
+    /// The engine-difference (model-form) floor: the part of the final gap that is there one
+    /// control step after a reset and does not build up, beyond what the model leaves on its
+    /// own recording (contacts and joints of another engine or of the real robot). Reported
+    /// apart from the effects; `unexplained` judges the gap above it.
+    pub model_form_floor: f64,
     /// The effects added, in order.
     pub effects: Vec<DynamicsEffect>,
     /// Held-out gap after each effect.
     pub gaps: Vec<f64>,
-    /// True when the final gap stays well above the floor.
+    /// True when the final gap, less the model-form floor, stays well above the noise floor
+    /// (1.5 times it plus 0.02).
     pub unexplained: bool,
     /// The final model.
     pub model: DynamicsModel,
@@ -345,6 +446,9 @@ fn candidates(model: &DynamicsModel) -> Vec<DynamicsEffect> {
     for d in [-1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0, 3.0] {
         c.push(DynamicsEffect::BaseMass { delta_kg: d });
     }
+    for a in [0.0, 0.005, 0.015, 0.02, 0.03] {
+        c.push(DynamicsEffect::RotorInertia { kg_m2: a });
+    }
     c.retain(|e| model.with(e) != *model);
     c
 }
@@ -361,6 +465,17 @@ fn errors(
         .iter()
         .map(|&k| segment_error(&mut world, frames, k, steps))
         .collect()
+}
+
+/// True when the per-segment errors `after` are lower than `before` by more than twice the
+/// standard error of their paired differences.
+fn significant_gain(before: &[f64], after: &[f64]) -> bool {
+    let diffs: Vec<f64> = before.iter().zip(after).map(|(a, b)| a - b).collect();
+    let gain = mean(&diffs);
+    let sd = (diffs.iter().map(|d| (d - gain) * (d - gain)).sum::<f64>()
+        / (diffs.len().max(2) - 1) as f64)
+        .sqrt();
+    gain > 2.0 * sd / (diffs.len() as f64).sqrt()
 }
 
 /// Diagnoses a recording with the dynamics fields against `baseline`.
@@ -417,12 +532,7 @@ pub fn diagnose_dynamics(
             break;
         }
         let new_hold = errors(&model.with(&best), &dyn_f, &hold, h)?;
-        let diffs: Vec<f64> = cur_hold.iter().zip(&new_hold).map(|(a, b)| a - b).collect();
-        let gain = mean(&diffs);
-        let sd = (diffs.iter().map(|d| (d - gain) * (d - gain)).sum::<f64>()
-            / (diffs.len().max(2) - 1) as f64)
-            .sqrt();
-        if gain <= 2.0 * sd / (diffs.len() as f64).sqrt() {
+        if !significant_gain(&cur_hold, &new_hold) {
             break;
         }
         model = model.with(&best);
@@ -431,42 +541,140 @@ pub fn diagnose_dynamics(
         cur_hold = new_hold;
         gaps.push(mean(&cur_hold));
     }
-    let gap_after = mean(&cur_hold);
-    // The floor: the final model against a recording it makes itself from the first recorded
-    // state with the recorded targets and the same measurement noise.
-    let targets: Vec<[f32; NUM_JOINTS]> = dyn_f.iter().map(|f| f.q_target).collect();
-    let own = record_rollout(&model, &dyn_f[0], &targets, config.seed)?;
-    let own_f = dyn_frames(&own)?;
-    let floor = mean(&errors(&model, &own_f, &hold, h)?);
-    let unexplained = gap_after > 1.5 * floor + 0.02;
-    let pct = |x: f64| format!("{x:.4}");
-    let verdict = if effects.is_empty() && !unexplained {
-        format!(
-            "No missing dynamics effect: held-out gap {} against a floor of {}.",
-            pct(gap_before),
-            pct(floor)
-        )
-    } else {
-        let names: Vec<String> = effects
-            .iter()
-            .map(|e| serde_json::to_string(e).unwrap_or_default())
-            .collect();
-        let mut s = format!(
-            "Dynamics effect(s), in the order added: [{}]. Held-out gap {} -> {} (floor {}).",
-            names.join(", "),
-            pct(gap_before),
-            pct(gap_after),
-            pct(floor)
-        );
-        if unexplained {
-            s.push_str(" A gap remains that no dynamics candidate explains.");
+    // Leave one out: an effect whose removal from the final model does not lower the held-out
+    // fit significantly was a stand-in for the others (a greedy search picks first what
+    // explains part of several effects) and goes.
+    if effects.len() > 1 {
+        let mut k = 0;
+        while k < effects.len() && effects.len() > 1 {
+            let without = effects
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != k)
+                .fold(baseline.clone(), |m, (_, e)| m.with(e));
+            let hold_without = errors(&without, &dyn_f, &hold, h)?;
+            if significant_gain(&hold_without, &cur_hold) {
+                k += 1;
+            } else {
+                effects.remove(k);
+                gaps.remove(k);
+                model = without;
+                cur_hold = hold_without;
+            }
         }
-        s
+    }
+    // Calibration: the feet's friction is an engine-level parameter (engines and real feet
+    // grip differently from the model file's coefficient): refitted on the final model and
+    // reported apart, not as an effect.
+    let calibration = if config.calibrate {
+        if let Some(i) = effects.iter().position(|e| e.name() == "foot_friction") {
+            effects.remove(i);
+            gaps.remove(i);
+        }
+        let nominal = baseline.foot_friction;
+        let grid: Vec<f64> = (2..=15).map(|k| 0.1 * f64::from(k)).collect();
+        let scored: Vec<(f64, f64)> = grid
+            .par_iter()
+            .map(|&mu| {
+                let m = model.with(&DynamicsEffect::FootFriction { coefficient: mu });
+                Ok((mu, mean(&errors(&m, &dyn_f, &fit, h)?)))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mu = scored
+            .iter()
+            .copied()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or(nominal, |(mu, _)| mu);
+        model = model.with(&DynamicsEffect::FootFriction { coefficient: mu });
+        cur_hold = errors(&model, &dyn_f, &hold, h)?;
+        let calibrated_only = baseline.with(&DynamicsEffect::FootFriction { coefficient: mu });
+        Some(DynamicsCalibration {
+            foot_friction: mu,
+            nominal_foot_friction: nominal,
+            gap_calibrated: mean(&errors(&calibrated_only, &dyn_f, &hold, h)?),
+            far_from_nominal: (mu / nominal).ln().abs() > 1.5f64.ln(),
+        })
+    } else {
+        None
     };
+    let gap_after = mean(&cur_hold);
+    // The floor: the final model against recordings it makes itself from the first recorded
+    // state with the recorded targets and the same measurement noise (three noise seeds,
+    // averaged: one is too noisy a yardstick).
+    let targets: Vec<[f32; NUM_JOINTS]> = dyn_f.iter().map(|f| f.q_target).collect();
+    // The engine-difference floor: the part of the final model's held-out error that is there
+    // one step after a reset and does not build up over the segment, beyond what the same
+    // model leaves on its own recordings. Another engine's (or the real robot's) contacts and
+    // joints differ at the time scale of a step; a missing effect of the library builds up.
+    let intercept = |frames: &[DynFrame]| -> Result<f64> {
+        let mut world = model.world()?;
+        let mut profile = ErrorProfile::default();
+        for &k in &hold {
+            segment_error_pooled(&mut world, frames, k, h, Some(&mut profile))?;
+        }
+        Ok(profile.intercept())
+    };
+    let own: Vec<(f64, f64)> = (0..3u64)
+        .into_par_iter()
+        .map(|i| {
+            let own = record_rollout(&model, &dyn_f[0], &targets, config.seed.wrapping_add(i))?;
+            let own_f = dyn_frames(&own)?;
+            Ok((mean(&errors(&model, &own_f, &hold, h)?), intercept(&own_f)?))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let floor = own.iter().map(|o| o.0).sum::<f64>() / own.len() as f64;
+    let own_intercept = own.iter().map(|o| o.1).sum::<f64>() / own.len() as f64;
+    let model_form_floor = (intercept(&dyn_f)? - own_intercept).max(0.0);
+    let unexplained = gap_after - model_form_floor > 1.5 * floor + 0.02;
+    let pct = |x: f64| format!("{x:.4}");
+    let calibrated = calibration.as_ref().map_or(String::new(), |c| {
+        format!(
+            "Calibration: foot friction {:.1} (nominal {:.1}{}), held-out gap {} -> {}. ",
+            c.foot_friction,
+            c.nominal_foot_friction,
+            if c.far_from_nominal {
+                ", far from it"
+            } else {
+                ""
+            },
+            pct(gap_before),
+            pct(c.gap_calibrated)
+        )
+    });
+    let verdict = calibrated
+        + &if effects.is_empty() && !unexplained {
+            format!(
+                "No missing dynamics effect: held-out gap {} against a floor of {} (noise {} + model form {}).",
+                pct(gap_before),
+                pct(floor + model_form_floor),
+                pct(floor),
+                pct(model_form_floor)
+            )
+        } else {
+            let names: Vec<String> = effects
+                .iter()
+                .map(|e| serde_json::to_string(e).unwrap_or_default())
+                .collect();
+            let mut s = format!(
+                "Dynamics effect(s), in the order added: [{}]. Held-out gap {} -> {} (floor {}: noise {} + model form {}).",
+                names.join(", "),
+                pct(gap_before),
+                pct(gap_after),
+                pct(floor + model_form_floor),
+                pct(floor),
+                pct(model_form_floor)
+            );
+            if unexplained {
+                s.push_str(" A gap remains that no dynamics candidate explains.");
+            }
+            s
+        };
     Ok(DynamicsDiagnosis {
         gap_before,
+        calibration,
         gap_after,
         noise_floor: floor,
+        model_form_floor,
         effects,
         gaps,
         unexplained,

@@ -70,8 +70,8 @@ pub use diagnose::{
 };
 #[cfg(feature = "sim")]
 pub use dynamics::{
-    DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, diagnose_dynamics,
-    generate_dynamics,
+    DynamicsCalibration, DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel,
+    diagnose_dynamics, generate_dynamics,
 };
 pub use fit::Agreement;
 
