@@ -31,7 +31,7 @@ use clap::Parser;
 use locotouch_env::discrepancy::{
     DiagnosisConfig, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, EffectKind,
     SensorEffect, SensorModel, WorldTrace, calibrate, diagnose, diagnose_dynamics,
-    generate_dynamics, generate_measured, scripted_trace,
+    dynamics_reference, generate_dynamics, generate_measured, scripted_trace,
 };
 use locotouch_env::recording::{RecordedFrame, RecordingHeader, RecordingReader, RecordingWriter};
 use locotouch_tactile::ObjectShape;
@@ -75,6 +75,13 @@ struct Args {
     /// measured recording itself and reports the calibration apart.
     #[arg(long)]
     calibrate_on: Option<PathBuf>,
+    /// A healthy recording of the same robot with the dynamics fields, moving as `--measured`
+    /// does: the dynamics tier calibrates the feet on it and measures its model-form floor
+    /// (what another engine's or the real robot's contacts leave), then diagnoses `--measured`
+    /// against both. Without it the model-form floor is unknown and an engine difference
+    /// counts as unexplained.
+    #[arg(long)]
+    dynamics_reference: Option<PathBuf>,
 }
 
 fn read(path: &Path) -> Result<(RecordingHeader, Vec<RecordedFrame>), Box<dyn std::error::Error>> {
@@ -170,14 +177,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             && f.foot_contact.is_some()
     });
     let dynamics = if has_dynamics {
-        let d = diagnose_dynamics(
-            &frames,
-            &DynamicsModel::default(),
-            &DynamicsDiagnosisConfig {
-                seed: args.seed,
-                ..DynamicsDiagnosisConfig::default()
-            },
-        )?;
+        let mut config = DynamicsDiagnosisConfig {
+            seed: args.seed,
+            ..DynamicsDiagnosisConfig::default()
+        };
+        if let Some(path) = &args.dynamics_reference {
+            let (_, f) = read(path)?;
+            let r = dynamics_reference(&f, &DynamicsModel::default(), &config)?;
+            println!(
+                "dynamics reference {}: foot friction {:.1}, held-out gap {:.4} = noise floor {:.4} + model-form floor {:.4}",
+                path.display(),
+                r.foot_friction,
+                r.gap,
+                r.noise_floor,
+                r.model_form_floor
+            );
+            config.reference = Some(r);
+        }
+        let d = diagnose_dynamics(&frames, &DynamicsModel::default(), &config)?;
         Some(d)
     } else {
         None

@@ -1111,14 +1111,31 @@ impl World {
         self.state.tau = tau;
         // With rotor inertia, the links receive the motor torque less what the rotors absorb.
         let on_links = if self.config.armature_kg_m2.iter().any(|a| *a > 0.0) {
-            self.rotor_torques(&tau, &axes)
+            let external = if self.state.armature_prev.is_none() {
+                // After a placement nothing is known of the external torques: a trial step
+                // without the rotors measures them (contacts included), then is undone.
+                Some(self.trial_external(&tau, &axes))
+            } else {
+                None
+            };
+            self.rotor_torques(&tau, &axes, external)
         } else {
             tau
         };
+        self.apply_joint_torques(&on_links, &axes);
+        self.integrate();
+    }
+
+    /// Applies joint torques as equal and opposite pairs on each joint's two bodies.
+    fn apply_joint_torques(&mut self, on_links: &[f32; NUM_JOINTS], axes: &[Vector; NUM_JOINTS]) {
         for (k, j) in self.joints.iter().enumerate() {
             self.state.bodies[j.child].add_torque(axes[k] * on_links[k], true);
             self.state.bodies[j.parent].add_torque(-axes[k] * on_links[k], true);
         }
+    }
+
+    /// One rapier step of the state as it stands (forces applied).
+    fn integrate(&mut self) {
         self.pipeline.step(
             Vector::new(0.0, 0.0, -self.config.gravity_m_s2),
             &self.params,

@@ -3,18 +3,23 @@
 //! measurement noise), made by `tests/scripts/mujoco_go1_dynamics.py`; the diagnosis sees the
 //! recording alone.
 //!
-//! CI runs the two committed 10 s recordings of `tests/data/mujoco/` (a negative control and
-//! a hidden latency with a heavier trunk). The confusion table of the closing note is the
-//! ignored test `mujoco_confusion_table`: `tests/scripts/make_mujoco_set.sh DIR` writes the set
-//! (20 s each: two negative controls, every effect, a pair, an effect outside the library),
-//! then `MUJOCO_SET=DIR cargo test --release -p locotouch-tests --test dynamics_independent
-//! -- --ignored --nocapture`.
+//! The tier is given a healthy recording of the same robot as its reference
+//! ([`dynamics_reference`]: the calibration of the feet and the model-form floor, what the
+//! other engine's contacts leave), as a user gives a known-good run of their Go1.
+//!
+//! CI runs the committed 10 s recordings of `tests/data/mujoco/` (the reference, a second
+//! negative control, a hidden latency with a heavier trunk). The confusion table of the
+//! closing note is the ignored test `mujoco_confusion_table`: `tests/scripts/make_mujoco_set.sh
+//! DIR` writes the set (20 s each: two negative controls, every effect, a pair, an effect
+//! outside the library), then `MUJOCO_SET=DIR cargo test --release -p locotouch-tests --test
+//! dynamics_independent -- --ignored --nocapture` (`neg` is the reference of the others).
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 
 use locotouch_env::discrepancy::{
-    DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, diagnose_dynamics,
+    DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, DynamicsReference,
+    diagnose_dynamics, dynamics_reference,
 };
 use locotouch_env::recording::{RecordedFrame, RecordingReader};
 
@@ -24,11 +29,25 @@ fn read(path: &Path) -> Vec<RecordedFrame> {
     reader.collect::<Result<Vec<_>, _>>().unwrap()
 }
 
-fn diagnose(path: &Path) -> DynamicsDiagnosis {
-    let d = diagnose_dynamics(
+fn reference(path: &Path) -> DynamicsReference {
+    let r = dynamics_reference(
         &read(path),
         &DynamicsModel::default(),
         &DynamicsDiagnosisConfig::default(),
+    )
+    .unwrap();
+    println!("reference {}: {r:?}", path.display());
+    r
+}
+
+fn diagnose(path: &Path, reference: Option<&DynamicsReference>) -> DynamicsDiagnosis {
+    let d = diagnose_dynamics(
+        &read(path),
+        &DynamicsModel::default(),
+        &DynamicsDiagnosisConfig {
+            reference: reference.cloned(),
+            ..DynamicsDiagnosisConfig::default()
+        },
     )
     .unwrap();
     println!("{}: {}", path.display(), d.verdict);
@@ -42,25 +61,37 @@ fn committed(name: &str) -> PathBuf {
 }
 
 #[test]
-fn on_mujocos_go1_at_rest_of_effects_nothing_is_named_and_the_engine_gap_is_floor() {
-    let d = diagnose(&committed("neg_10s.jsonl"));
+fn against_a_healthy_reference_nothing_is_named_on_another_healthy_run_and_its_gap_is_floor() {
+    let r = reference(&committed("neg_10s.jsonl"));
+    // MuJoCo's soft friction cone grips less than rapier's at the same coefficient: the
+    // reference's calibration says so, and the other engine leaves a model-form floor.
+    assert!(r.foot_friction < 0.8 && r.foot_friction >= 0.4, "{r:?}");
+    assert!(r.model_form_floor > 0.0, "{r:?}");
+    let d = diagnose(&committed("neg2_10s.jsonl"), Some(&r));
     assert!(d.effects.is_empty(), "{}", d.verdict);
     assert!(!d.unexplained, "{}", d.verdict);
-    // MuJoCo's rotors are the model's: no rotor inertia, no latency stands in for them. Its
-    // soft friction cone grips less than rapier's at the same coefficient: calibrated apart.
+    // MuJoCo's rotors are the model's: without them in the model a latency stood in for them.
+    assert_eq!(d.model.armature_kg_m2, 0.01, "{}", d.verdict);
+    assert_eq!(d.model.actuator_latency_s, 0.0, "{}", d.verdict);
+}
+
+#[test]
+fn without_a_reference_the_healthy_run_names_nothing_and_calibrates_the_feet() {
+    let d = diagnose(&committed("neg2_10s.jsonl"), None);
+    assert!(d.effects.is_empty(), "{}", d.verdict);
     let c = d.calibration.as_ref().unwrap();
     assert!(
-        c.foot_friction < 0.8 && c.foot_friction >= 0.4,
+        c.foot_friction < 0.8 && !c.far_from_nominal,
         "{}",
         d.verdict
     );
-    assert!(!c.far_from_nominal, "{}", d.verdict);
-    assert!(d.model_form_floor > 0.0, "{}", d.verdict);
+    assert_eq!(d.model_form_floor, 0.0, "{}", d.verdict);
 }
 
 #[test]
 fn on_mujocos_go1_a_hidden_latency_and_a_heavier_trunk_are_both_named_with_their_values() {
-    let d = diagnose(&committed("latency25_mass15_10s.jsonl"));
+    let r = reference(&committed("neg_10s.jsonl"));
+    let d = diagnose(&committed("latency25_mass15_10s.jsonl"), Some(&r));
     let latency = d
         .effects
         .iter()
@@ -80,18 +111,22 @@ fn on_mujocos_go1_a_hidden_latency_and_a_heavier_trunk_are_both_named_with_their
         .unwrap_or_else(|| panic!("no base mass: {}", d.verdict));
     assert!((mass - 1.5).abs() <= 0.5, "{}", d.verdict);
     assert!(d.gap_after < 0.3 * d.gap_before, "{}", d.verdict);
+    assert!(!d.unexplained, "{}", d.verdict);
 }
 
 #[test]
 #[ignore = "needs MUJOCO_SET=DIR from tests/scripts/make_mujoco_set.sh; minutes"]
 fn mujoco_confusion_table() {
     let dir = PathBuf::from(std::env::var("MUJOCO_SET").expect("MUJOCO_SET=DIR"));
+    let r = reference(&dir.join("neg.jsonl"));
     let cases = [
-        ("neg", "nothing"),
         ("neg2", "nothing"),
         ("latency25", "actuator_latency 0.025 s"),
         ("mass15", "base_mass +1.5 kg"),
-        ("friction04", "foot friction 0.4 (MuJoCo's)"),
+        (
+            "friction04",
+            "foot friction 0.4 (MuJoCo's; the reference's 0.8)",
+        ),
         ("rotor02", "rotor_inertia 0.02 kg m^2"),
         (
             "latency20_mass1",
@@ -103,28 +138,26 @@ fn mujoco_confusion_table() {
         ),
     ];
     println!(
-        "| recording | hidden | named | calibration: foot friction | gap before | after | noise floor | model-form floor | unexplained |"
+        "| recording | hidden | named | gap before | after | floor (noise + model form) | unexplained |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     for (name, hidden) in cases {
-        let d = diagnose(&dir.join(format!("{name}.jsonl")));
+        let d = diagnose(&dir.join(format!("{name}.jsonl")), Some(&r));
         let named: Vec<String> = d
             .effects
             .iter()
             .map(|e| serde_json::to_string(e).unwrap())
             .collect();
-        let c = d.calibration.as_ref().unwrap();
         println!(
-            "| {name} | {hidden} | {} | {:.1}{} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            "| {name} | {hidden} | {} | {:.3} | {:.3} | {:.3} ({:.3} + {:.3}) | {} |",
             if named.is_empty() {
                 "nothing".to_string()
             } else {
                 named.join(", ")
             },
-            c.foot_friction,
-            if c.far_from_nominal { " (far)" } else { "" },
             d.gap_before,
             d.gap_after,
+            d.noise_floor + d.model_form_floor,
             d.noise_floor,
             d.model_form_floor,
             d.unexplained

@@ -259,61 +259,8 @@ fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
     Ok(())
 }
 
-/// The mean error at each control step of the rollouts (index 0: the first step after the
-/// reset), to tell an error that is there at once and stays from one that grows.
-#[derive(Debug, Clone, Default)]
-struct ErrorProfile {
-    /// Per step of the segment: the summed error and how many segments.
-    by_step: Vec<(f64, f64)>,
-}
-
-impl ErrorProfile {
-    fn add(&mut self, step: usize, error: f64) {
-        if self.by_step.len() <= step {
-            self.by_step.resize(step + 1, (0.0, 0.0));
-        }
-        self.by_step[step].0 += error;
-        self.by_step[step].1 += 1.0;
-    }
-
-    /// The error a least-squares line through the profile gives at the reset (clamped to 0
-    /// and the profile's mean): the part present from the first step that does not build up.
-    fn intercept(&self) -> f64 {
-        let pts: Vec<(f64, f64)> = self
-            .by_step
-            .iter()
-            .enumerate()
-            .filter(|(_, (_, n))| *n > 0.0)
-            .map(|(i, (s, n))| ((i + 1) as f64, s / n))
-            .collect();
-        if pts.is_empty() {
-            return 0.0;
-        }
-        let n = pts.len() as f64;
-        let (mx, my) = (
-            pts.iter().map(|p| p.0).sum::<f64>() / n,
-            pts.iter().map(|p| p.1).sum::<f64>() / n,
-        );
-        let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
-        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-        let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-        (my - slope * mx).clamp(0.0, my)
-    }
-}
-
 /// The error of one segment: rollout from `frames[k]` over `steps` control steps.
 fn segment_error(world: &mut World, frames: &[DynFrame], k: usize, steps: usize) -> Result<f64> {
-    segment_error_pooled(world, frames, k, steps, None)
-}
-
-/// [`segment_error`], adding each step's error to `profile` when given.
-fn segment_error_pooled(
-    world: &mut World,
-    frames: &[DynFrame],
-    k: usize,
-    steps: usize,
-    mut profile: Option<&mut ErrorProfile>,
-) -> Result<f64> {
     reset_to(world, &frames[k])?;
     // The delay line: the targets of the frames before, held over their physics steps.
     let past: Vec<[f32; NUM_JOINTS]> = frames[k.saturating_sub(4)..=k]
@@ -323,7 +270,7 @@ fn segment_error_pooled(
     world.prime_targets(&past);
     let mut readout = ContactReadout::default();
     let mut err = 0.0;
-    for (i, f) in frames[k + 1..=k + steps].iter().enumerate() {
+    for f in &frames[k + 1..=k + steps] {
         let mut foot_max = [0.0f32; 4];
         for _ in 0..DECIMATION {
             world.step(&f.q_target)?;
@@ -344,11 +291,7 @@ fn segment_error_pooled(
             .zip(f.foot_contact)
             .filter(|(m, c)| (**m > CONTACT_N) != *c)
             .count();
-        let step_error = e / (2 * NUM_JOINTS) as f64 + contacts as f64 / 4.0;
-        if let Some(p) = profile.as_deref_mut() {
-            p.add(i, step_error);
-        }
-        err += step_error;
+        err += e / (2 * NUM_JOINTS) as f64 + contacts as f64 / 4.0;
     }
     Ok(err / steps as f64)
 }
@@ -370,6 +313,54 @@ pub struct DynamicsDiagnosisConfig {
     /// a healthy recording of the same robot): a friction that differs from it is then an
     /// effect.
     pub calibrate: bool,
+    /// What a healthy recording of the same robot gave ([`dynamics_reference`]): its
+    /// calibration becomes the baseline's (so a friction that differs from it is an effect)
+    /// and its model-form floor is set apart from the effects. Default none: the model-form
+    /// floor is then unknown, and any difference of engine counts as unexplained.
+    pub reference: Option<DynamicsReference>,
+}
+
+/// What the dynamics tier measures on a healthy recording of a robot, to diagnose its other
+/// recordings against: the calibration and the model-form floor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DynamicsReference {
+    /// The calibrated foot friction.
+    pub foot_friction: f64,
+    /// Held-out gap of the calibrated model on the healthy recording.
+    pub gap: f64,
+    /// Its noise floor there.
+    pub noise_floor: f64,
+    /// The gap above the noise floor: what the model's form (another engine's or the real
+    /// robot's contacts and joints) leaves that no effect explains.
+    pub model_form_floor: f64,
+}
+
+/// Measures the calibration and model-form floor on `frames`, a recording of the robot with
+/// nothing missing from `baseline` (before a change, or a known-good run), for
+/// [`DynamicsDiagnosisConfig::reference`]. The recording should move as the ones it will be
+/// compared with (the floor is in the gap's units, which depend on the motion).
+pub fn dynamics_reference(
+    frames: &[RecordedFrame],
+    baseline: &DynamicsModel,
+    config: &DynamicsDiagnosisConfig,
+) -> Result<DynamicsReference> {
+    let d = diagnose_dynamics(
+        frames,
+        baseline,
+        &DynamicsDiagnosisConfig {
+            max_effects: 0,
+            calibrate: true,
+            reference: None,
+            ..config.clone()
+        },
+    )?;
+    Ok(DynamicsReference {
+        foot_friction: d.model.foot_friction,
+        gap: d.gap_after,
+        noise_floor: d.noise_floor,
+        model_form_floor: (d.gap_after - d.noise_floor).max(0.0),
+    })
 }
 
 impl Default for DynamicsDiagnosisConfig {
@@ -379,6 +370,7 @@ impl Default for DynamicsDiagnosisConfig {
             max_effects: 3,
             seed: 0,
             calibrate: true,
+            reference: None,
         }
     }
 }
@@ -410,17 +402,19 @@ pub struct DynamicsDiagnosis {
     /// The gap the final model has against a recording it made itself with the same targets
     /// and measurement noise: what resets and noise alone leave.
     pub noise_floor: f64,
-    /// The engine-difference (model-form) floor: the part of the final gap that is there one
-    /// control step after a reset and does not build up, beyond what the model leaves on its
-    /// own recording (contacts and joints of another engine or of the real robot). Reported
-    /// apart from the effects; `unexplained` judges the gap above it.
+    /// The engine-difference (model-form) floor: what the model's form leaves on a healthy
+    /// recording of the same robot above this recording's noise floor (the contacts and
+    /// joints of another engine or of the real robot), from
+    /// [`DynamicsDiagnosisConfig::reference`]; 0 (unknown) without one. Reported apart from
+    /// the effects.
     pub model_form_floor: f64,
     /// The effects added, in order.
     pub effects: Vec<DynamicsEffect>,
     /// Held-out gap after each effect.
     pub gaps: Vec<f64>,
-    /// True when the final gap, less the model-form floor, stays well above the noise floor
-    /// (1.5 times it plus 0.02).
+    /// True when the final gap stays well above the floor: beyond 1.25 times the reference's
+    /// gap plus 0.02 with a [`DynamicsDiagnosisConfig::reference`], else beyond 1.5 times the
+    /// noise floor plus 0.02.
     pub unexplained: bool,
     /// The final model.
     pub model: DynamicsModel,
@@ -487,6 +481,14 @@ pub fn diagnose_dynamics(
     use rayon::prelude::*;
     let h = config.segment_steps.max(1);
     let dyn_f = dyn_frames(frames)?;
+    let reference_friction = config
+        .reference
+        .as_ref()
+        .map(|r| DynamicsEffect::FootFriction {
+            coefficient: r.foot_friction,
+        });
+    let baseline = &reference_friction.map_or_else(|| baseline.clone(), |f| baseline.with(&f));
+    let calibrate = config.calibrate && config.reference.is_none();
     // Segments start where the robot is upright (tilt below 30 degrees) with two feet or more
     // down: a reset cannot place a fallen robot from the recorded fields.
     let upright =
@@ -566,7 +568,7 @@ pub fn diagnose_dynamics(
     // Calibration: the feet's friction is an engine-level parameter (engines and real feet
     // grip differently from the model file's coefficient): refitted on the final model and
     // reported apart, not as an effect.
-    let calibration = if config.calibrate {
+    let calibration = if calibrate {
         if let Some(i) = effects.iter().position(|e| e.name() == "foot_friction") {
             effects.remove(i);
             gaps.remove(i);
@@ -602,30 +604,27 @@ pub fn diagnose_dynamics(
     // state with the recorded targets and the same measurement noise (three noise seeds,
     // averaged: one is too noisy a yardstick).
     let targets: Vec<[f32; NUM_JOINTS]> = dyn_f.iter().map(|f| f.q_target).collect();
-    // The engine-difference floor: the part of the final model's held-out error that is there
-    // one step after a reset and does not build up over the segment, beyond what the same
-    // model leaves on its own recordings. Another engine's (or the real robot's) contacts and
-    // joints differ at the time scale of a step; a missing effect of the library builds up.
-    let intercept = |frames: &[DynFrame]| -> Result<f64> {
-        let mut world = model.world()?;
-        let mut profile = ErrorProfile::default();
-        for &k in &hold {
-            segment_error_pooled(&mut world, frames, k, h, Some(&mut profile))?;
-        }
-        Ok(profile.intercept())
-    };
-    let own: Vec<(f64, f64)> = (0..3u64)
+    let own: Vec<f64> = (0..3u64)
         .into_par_iter()
         .map(|i| {
             let own = record_rollout(&model, &dyn_f[0], &targets, config.seed.wrapping_add(i))?;
-            let own_f = dyn_frames(&own)?;
-            Ok((mean(&errors(&model, &own_f, &hold, h)?), intercept(&own_f)?))
+            Ok(mean(&errors(&model, &dyn_frames(&own)?, &hold, h)?))
         })
         .collect::<Result<Vec<_>>>()?;
-    let floor = own.iter().map(|o| o.0).sum::<f64>() / own.len() as f64;
-    let own_intercept = own.iter().map(|o| o.1).sum::<f64>() / own.len() as f64;
-    let model_form_floor = (intercept(&dyn_f)? - own_intercept).max(0.0);
-    let unexplained = gap_after - model_form_floor > 1.5 * floor + 0.02;
+    let floor = mean(&own);
+    // The model-form floor: with a reference, the healthy recording's gap (noise and what the
+    // model's form leaves: another engine's or the real robot's contacts and joints) above
+    // this recording's noise floor; the gap is unexplained beyond 1.25 times the reference's
+    // gap plus 0.02 (healthy recordings of one robot differ by some 15 % in gap). Without a
+    // reference the model-form floor is unknown (0) and the gap is unexplained beyond 1.5
+    // times the noise floor plus 0.02.
+    let (model_form_floor, unexplained) = match &config.reference {
+        Some(r) => (
+            (r.gap - floor).max(0.0),
+            gap_after > 1.25 * floor.max(r.gap) + 0.02,
+        ),
+        None => (0.0, gap_after > 1.5 * floor + 0.02),
+    };
     let pct = |x: f64| format!("{x:.4}");
     let calibrated = calibration.as_ref().map_or(String::new(), |c| {
         format!(

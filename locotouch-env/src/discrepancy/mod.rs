@@ -71,7 +71,7 @@ pub use diagnose::{
 #[cfg(feature = "sim")]
 pub use dynamics::{
     DynamicsCalibration, DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel,
-    diagnose_dynamics, generate_dynamics,
+    DynamicsReference, diagnose_dynamics, dynamics_reference, generate_dynamics,
 };
 pub use fit::Agreement;
 

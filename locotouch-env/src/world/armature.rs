@@ -97,12 +97,38 @@ impl World {
         (velocity, mass)
     }
 
+    /// The external generalised torques of this step, measured by a trial step with the motor
+    /// torques `tau` on the links and no rotors; the state is restored afterwards (the time
+    /// included), so only the estimate remains.
+    pub(super) fn trial_external(
+        &mut self,
+        tau: &[f32; NUM_JOINTS],
+        axes: &[Vector; NUM_JOINTS],
+    ) -> SVector<f64, N> {
+        let saved = self.state.clone();
+        let (before, mass) = self.generalised(axes);
+        self.apply_joint_torques(tau, axes);
+        self.integrate();
+        let axes_after: [Vector; NUM_JOINTS] =
+            std::array::from_fn(|k| self.joint_state(&self.joints[k]).2);
+        let (after, _) = self.generalised(&axes_after);
+        self.state = saved;
+        self.pipeline = PhysicsPipeline::new();
+        let mut motor = Generalised::zeros();
+        for k in 0..NUM_JOINTS {
+            motor[6 + k] = f64::from(tau[k]);
+        }
+        mass * (after - before) / f64::from(self.config.dt_s) - motor
+    }
+
     /// The joint torques the links receive from motors producing `tau` (N m) through rotors
-    /// of the configured inertia, and the model's memory updated.
+    /// of the configured inertia, and the model's memory updated. `external`: this step's
+    /// external torques when known (else estimated from the last step).
     pub(super) fn rotor_torques(
         &mut self,
         tau: &[f32; NUM_JOINTS],
         axes: &[Vector; NUM_JOINTS],
+        external: Option<Generalised>,
     ) -> [f32; NUM_JOINTS] {
         let (velocity, mass) = self.generalised(axes);
         let rotor: [f64; NUM_JOINTS] =
@@ -111,8 +137,9 @@ impl World {
         for k in 0..NUM_JOINTS {
             motor[6 + k] = f64::from(tau[k]);
         }
-        let external = match &self.state.armature_prev {
-            Some(p) => {
+        let external = match (external, &self.state.armature_prev) {
+            (Some(e), _) => e,
+            (None, Some(p)) => {
                 let acc = (velocity - p.velocity) / f64::from(self.config.dt_s);
                 let mut on_links = Generalised::zeros();
                 for k in 0..NUM_JOINTS {
@@ -120,8 +147,8 @@ impl World {
                 }
                 mass * acc - on_links
             }
-            // After a placement: at rest in equilibrium.
-            None => -motor,
+            // Without a trial step after a placement: at rest in equilibrium.
+            (None, None) => -motor,
         };
         let mut with_rotors = mass;
         for k in 0..NUM_JOINTS {
