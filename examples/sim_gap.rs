@@ -172,7 +172,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             && f.dq.is_some()
             && f.q_target.is_some()
             && f.gravity.is_some()
-            && f.base_lin_vel.is_some()
             && f.base_ang_vel.is_some()
             && f.foot_contact.is_some()
     });

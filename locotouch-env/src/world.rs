@@ -1271,6 +1271,17 @@ impl World {
         })
     }
 
+    /// Angular velocity of each foot's body (FR, FL, RR, RL) in the world, rad/s: with the
+    /// foot's velocity, the velocity of the point that rolls on the ground.
+    pub fn foot_body_ang_vel_w(&self) -> [[f32; 3]; 4] {
+        self.feet.map(|f| {
+            self.state.colliders[f]
+                .parent()
+                .and_then(|b| self.state.bodies.get(b))
+                .map_or([0.0; 3], |rb| rb.angvel().into())
+        })
+    }
+
     /// The object's state (`None` without an object).
     pub fn object_state(&self) -> Option<ObjectState> {
         let (b, _) = self.object?;

@@ -12,7 +12,8 @@
 //! closing note is the ignored test `mujoco_confusion_table`: `tests/scripts/make_mujoco_set.sh
 //! DIR` writes the set (20 s each: two negative controls, every effect, a pair, an effect
 //! outside the library), then `MUJOCO_SET=DIR cargo test --release -p locotouch-tests --test
-//! dynamics_independent -- --ignored --nocapture` (`neg` is the reference of the others).
+//! dynamics_independent -- --ignored --nocapture` (`neg` is the reference of the others;
+//! `ODOMETRY=1` strips the base velocities, which the tier then estimates by leg odometry).
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
@@ -31,7 +32,7 @@ fn read(path: &Path) -> Vec<RecordedFrame> {
 
 fn reference(path: &Path) -> DynamicsReference {
     let r = dynamics_reference(
-        &read(path),
+        &read_case(path),
         &DynamicsModel::default(),
         &DynamicsDiagnosisConfig::default(),
     )
@@ -40,9 +41,26 @@ fn reference(path: &Path) -> DynamicsReference {
     r
 }
 
+/// The recording, without its base velocities when `ODOMETRY` is set (the confusion table's
+/// leg-odometry variant).
+fn read_case(path: &Path) -> Vec<RecordedFrame> {
+    let frames = read(path);
+    if std::env::var("ODOMETRY").is_ok() {
+        frames
+            .into_iter()
+            .map(|f| RecordedFrame {
+                base_lin_vel: None,
+                ..f
+            })
+            .collect()
+    } else {
+        frames
+    }
+}
+
 fn diagnose(path: &Path, reference: Option<&DynamicsReference>) -> DynamicsDiagnosis {
     let d = diagnose_dynamics(
-        &read(path),
+        &read_case(path),
         &DynamicsModel::default(),
         &DynamicsDiagnosisConfig {
             reference: reference.cloned(),
@@ -163,4 +181,62 @@ fn mujoco_confusion_table() {
             d.unexplained
         );
     }
+}
+
+#[test]
+fn leg_odometry_follows_mujocos_base_velocity() {
+    use locotouch_env::discrepancy::{LegOdometryConfig, leg_odometry};
+    let frames = read(&committed("neg2_10s.jsonl"));
+    let v = leg_odometry(&frames, 50.0, &LegOdometryConfig::default()).unwrap();
+    let n = (frames.len() - 25) as f64;
+    for a in 0..3 {
+        let (mut se, mut size) = (0.0, 0.0);
+        for (f, e) in frames.iter().zip(&v).skip(25) {
+            let t = f.base_lin_vel.unwrap()[a];
+            se += (e[a] - t).powi(2);
+            size += t * t;
+        }
+        let (rms, size) = ((se / n).sqrt(), (size / n).sqrt());
+        println!("axis {a}: rms error {rms:.3} m/s, rms velocity {size:.3} m/s");
+        // Measured: 0.11 / 0.20 forward (the soft feet creep: a 0.08 m/s bias), 0.03 / 0.10
+        // sideways, 0.05 / 0.16 vertical; a stalled or sign-flipped estimate is near 1.
+        assert!(rms < 0.6 * size, "axis {a}: rms error {rms} against {size}");
+    }
+}
+
+#[test]
+fn without_a_recorded_base_velocity_leg_odometry_still_names_the_latency_and_the_heavier_trunk() {
+    let strip = |name: &str| -> Vec<locotouch_env::recording::RecordedFrame> {
+        read(&committed(name))
+            .into_iter()
+            .map(|f| locotouch_env::recording::RecordedFrame {
+                base_lin_vel: None,
+                ..f
+            })
+            .collect()
+    };
+    let config = DynamicsDiagnosisConfig::default();
+    let r =
+        dynamics_reference(&strip("neg_10s.jsonl"), &DynamicsModel::default(), &config).unwrap();
+    let d = diagnose_dynamics(
+        &strip("latency25_mass15_10s.jsonl"),
+        &DynamicsModel::default(),
+        &DynamicsDiagnosisConfig {
+            reference: Some(r),
+            ..config
+        },
+    )
+    .unwrap();
+    println!("{}", d.verdict);
+    assert_eq!(
+        d.base_velocity,
+        locotouch_env::discrepancy::BaseVelocitySource::LegOdometry
+    );
+    assert!(
+        (d.model.actuator_latency_s - 0.025).abs() <= 0.0051,
+        "{}",
+        d.verdict
+    );
+    assert!(d.model.base_mass_delta_kg > 0.4, "{}", d.verdict);
+    assert!(!d.unexplained, "{}", d.verdict);
 }

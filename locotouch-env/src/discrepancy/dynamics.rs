@@ -193,6 +193,39 @@ fn missing(frame: usize, field: &str) -> EnvError {
     }
 }
 
+/// Where the tier's base velocities came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BaseVelocitySource {
+    /// The recording's `base_lin_vel` (a simulator's, or a motion-capture system's).
+    Recorded,
+    /// Estimated by leg odometry ([`super::leg_odometry`]): the recording has no
+    /// `base_lin_vel`, as a real Go1's has not.
+    LegOdometry,
+}
+
+/// The frames the tier needs, with the base velocity estimated by leg odometry where the
+/// recording has none.
+fn dyn_frames_estimated(frames: &[RecordedFrame]) -> Result<(Vec<DynFrame>, BaseVelocitySource)> {
+    if frames.iter().all(|f| f.base_lin_vel.is_some()) {
+        return Ok((dyn_frames(frames)?, BaseVelocitySource::Recorded));
+    }
+    let v = super::leg_odometry(
+        frames,
+        1.0 / (DECIMATION as f64 * 0.005),
+        &super::LegOdometryConfig::default(),
+    )?;
+    let filled: Vec<RecordedFrame> = frames
+        .iter()
+        .zip(v)
+        .map(|(f, v)| RecordedFrame {
+            base_lin_vel: Some(v),
+            ..f.clone()
+        })
+        .collect();
+    Ok((dyn_frames(&filled)?, BaseVelocitySource::LegOdometry))
+}
+
 fn dyn_frames(frames: &[RecordedFrame]) -> Result<Vec<DynFrame>> {
     let f32s = |v: &[f64]| -> Vec<f32> { v.iter().map(|x| *x as f32).collect() };
     frames
@@ -394,6 +427,8 @@ pub struct DynamicsCalibration {
 pub struct DynamicsDiagnosis {
     /// Held-out gap of the baseline (mean normalised segment error), before calibration.
     pub gap_before: f64,
+    /// Where the base velocities of the resets came from.
+    pub base_velocity: BaseVelocitySource,
     /// The calibration, when [`DynamicsDiagnosisConfig::calibrate`] asked for one; effects are
     /// judged against the calibrated baseline.
     pub calibration: Option<DynamicsCalibration>,
@@ -480,7 +515,7 @@ pub fn diagnose_dynamics(
 ) -> Result<DynamicsDiagnosis> {
     use rayon::prelude::*;
     let h = config.segment_steps.max(1);
-    let dyn_f = dyn_frames(frames)?;
+    let (dyn_f, base_velocity) = dyn_frames_estimated(frames)?;
     let reference_friction = config
         .reference
         .as_ref()
@@ -670,6 +705,7 @@ pub fn diagnose_dynamics(
         };
     Ok(DynamicsDiagnosis {
         gap_before,
+        base_velocity,
         calibration,
         gap_after,
         noise_floor: floor,

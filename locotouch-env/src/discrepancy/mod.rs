@@ -62,6 +62,8 @@ mod diagnose;
 #[cfg(feature = "sim")]
 mod dynamics;
 mod fit;
+#[cfg(feature = "sim")]
+mod odometry;
 mod sensor;
 
 pub use calibrate::{Calibration, CalibrationConfig, calibrate};
@@ -70,10 +72,13 @@ pub use diagnose::{
 };
 #[cfg(feature = "sim")]
 pub use dynamics::{
-    DynamicsCalibration, DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel,
-    DynamicsReference, diagnose_dynamics, dynamics_reference, generate_dynamics,
+    BaseVelocitySource, DynamicsCalibration, DynamicsDiagnosis, DynamicsDiagnosisConfig,
+    DynamicsEffect, DynamicsModel, DynamicsReference, diagnose_dynamics, dynamics_reference,
+    generate_dynamics,
 };
 pub use fit::Agreement;
+#[cfg(feature = "sim")]
+pub use odometry::{LegOdometryConfig, leg_odometry};
 
 #[cfg(feature = "sim")]
 pub(crate) use sensor::add_crosstalk;
