@@ -144,8 +144,9 @@ pub fn leg_odometry(
     if config.zero_phase {
         // The backward pass over the forward one: the lag of each cancels.
         for i in (0..out.len().saturating_sub(1)).rev() {
-            for a in 0..3 {
-                out[i][a] = out[i + 1][a] + alpha * (out[i][a] - out[i + 1][a]);
+            let next = out[i + 1];
+            for (x, n) in out[i].iter_mut().zip(next) {
+                *x = n + alpha * (*x - n);
             }
         }
     }
