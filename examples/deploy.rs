@@ -83,6 +83,12 @@ struct Args {
     /// Seed of the simulated scene and of the untrained student.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// The simulated robot's settings (`SimGo1Config` as JSON, fields left out keep their
+    /// defaults; `seed` and `crc` come from the flags): a fixed mass, friction or rotor
+    /// inertia to hide from the discrepancy workflow, say
+    /// `{"env": {"randomization": {"base_added_mass_kg": [1.5, 1.5]}}}`.
+    #[arg(long)]
+    sim_config: Option<PathBuf>,
 }
 
 fn main() {
@@ -307,10 +313,15 @@ fn run(args: Args) -> Result<(), BoxError> {
         );
     }
     let sim_robot = if sim {
+        let base: SimGo1Config = match &args.sim_config {
+            Some(p) => serde_json::from_str(&std::fs::read_to_string(p)?)
+                .map_err(|e| format!("{}: {e}", p.display()))?,
+            None => SimGo1Config::default(),
+        };
         let robot = SimGo1::start(SimGo1Config {
             seed: args.seed,
             crc: config.udp.crc,
-            ..SimGo1Config::default()
+            ..base
         })?;
         config.udp.robot = robot.addr();
         config.udp.local = SocketAddr::from(([127, 0, 0, 1], 0));

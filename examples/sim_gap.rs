@@ -181,19 +181,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..DynamicsDiagnosisConfig::default()
         };
         if let Some(path) = &args.dynamics_reference {
-            let (_, f) = read(path)?;
-            let r = dynamics_reference(&f, &DynamicsModel::default(), &config)?;
+            let (h, f) = read(path)?;
+            let model = DynamicsModel::default().with_recorded_object(&h);
+            let r = dynamics_reference(&f, &model, &config)?;
+            let named: Vec<String> = r
+                .effects
+                .iter()
+                .map(|e| serde_json::to_string(e).unwrap_or_default())
+                .collect();
             println!(
-                "dynamics reference {}: foot friction {:.1}, held-out gap {:.4} = noise floor {:.4} + model-form floor {:.4}",
+                "dynamics reference {}: foot friction {:.1}, effects [{}], held-out gap {:.4} = \
+                 noise floor {:.4} + model-form floor {:.4}",
                 path.display(),
-                r.foot_friction,
+                r.model.foot_friction,
+                named.join(", "),
                 r.gap,
                 r.noise_floor,
                 r.model_form_floor
             );
             config.reference = Some(r);
         }
-        let d = diagnose_dynamics(&frames, &DynamicsModel::default(), &config)?;
+        let model = DynamicsModel::default().with_recorded_object(&head);
+        let d = diagnose_dynamics(&frames, &model, &config)?;
         Some(d)
     } else {
         None

@@ -83,7 +83,10 @@ fn against_a_healthy_reference_nothing_is_named_on_another_healthy_run_and_its_g
     let r = reference(&committed("neg_10s.jsonl"));
     // MuJoCo's soft friction cone grips less than rapier's at the same coefficient: the
     // reference's calibration says so, and the other engine leaves a model-form floor.
-    assert!(r.foot_friction < 0.8 && r.foot_friction >= 0.4, "{r:?}");
+    assert!(
+        r.model.foot_friction < 0.8 && r.model.foot_friction >= 0.4,
+        "{r:?}"
+    );
     assert!(r.model_form_floor > 0.0, "{r:?}");
     let d = diagnose(&committed("neg2_10s.jsonl"), Some(&r));
     assert!(d.effects.is_empty(), "{}", d.verdict);

@@ -41,6 +41,9 @@ pub struct DynamicsModel {
     /// Reflected rotor inertia of every joint, kg m^2 (`PhysicsConfig::armature_kg_m2`).
     /// Default 0.01, the model file's.
     pub armature_kg_m2: f64,
+    /// The object on the back. Default a lying cylinder, r 0.05 m, 0.3 m long, 1 kg;
+    /// [`DynamicsModel::with_recorded_object`] takes a recording's.
+    pub object: ObjectSpec,
 }
 
 impl Default for DynamicsModel {
@@ -51,6 +54,7 @@ impl Default for DynamicsModel {
             foot_friction: 0.8,
             base_mass_delta_kg: 0.0,
             armature_kg_m2: 0.01,
+            object: object_spec(),
         }
     }
 }
@@ -106,6 +110,29 @@ impl DynamicsEffect {
 }
 
 impl DynamicsModel {
+    /// This model carrying the object a recording's header names (its shape and mass; the
+    /// surface stays this model's).
+    pub fn with_recorded_object(&self, header: &RecordingHeader) -> Self {
+        let shape = match header.object {
+            locotouch_tactile::ObjectShape::Cylinder { radius_m, length_m } => {
+                ObjectShape::Cylinder {
+                    radius_m: radius_m as f32,
+                    length_m: length_m as f32,
+                }
+            }
+            locotouch_tactile::ObjectShape::Box { size_m } => ObjectShape::Box {
+                size_m: size_m.map(|x| x as f32),
+            },
+            locotouch_tactile::ObjectShape::Sphere { radius_m } => ObjectShape::Sphere {
+                radius_m: radius_m as f32,
+            },
+        };
+        let mut m = self.clone();
+        m.object.shape = shape;
+        m.object.mass_kg = header.mass_kg as f32;
+        m
+    }
+
     /// This model with `effect` in place (each effect sets its parameter).
     pub fn with(&self, effect: &DynamicsEffect) -> Self {
         let mut m = self.clone();
@@ -174,6 +201,7 @@ fn quat_mul(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
 }
 
 /// The fields a dynamics frame needs.
+#[derive(Clone)]
 struct DynFrame {
     q: [f32; NUM_JOINTS],
     dq: [f32; NUM_JOINTS],
@@ -256,7 +284,7 @@ fn dyn_frames(frames: &[RecordedFrame]) -> Result<Vec<DynFrame>> {
 }
 
 /// Resets `world` into recorded frame `f` (see the module docs).
-fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
+fn reset_to(world: &mut World, object: &ObjectSpec, f: &DynFrame) -> Result<()> {
     let g = f.gravity;
     let pitch = g[0].clamp(-1.0, 1.0).asin();
     let roll = (-g[1]).atan2(-g[2]);
@@ -284,7 +312,7 @@ fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
     let o = f.object_in_base;
     let p = rotate(quat, [o[0], o[1], o[2]]);
     world.set_object(
-        &object_spec(),
+        object,
         [p[0], p[1], p[2] + z],
         quat_mul(quat, [o[3], o[4], o[5], o[6]]),
         v_w,
@@ -293,8 +321,14 @@ fn reset_to(world: &mut World, f: &DynFrame) -> Result<()> {
 }
 
 /// The error of one segment: rollout from `frames[k]` over `steps` control steps.
-fn segment_error(world: &mut World, frames: &[DynFrame], k: usize, steps: usize) -> Result<f64> {
-    reset_to(world, &frames[k])?;
+fn segment_error(
+    world: &mut World,
+    object: &ObjectSpec,
+    frames: &[DynFrame],
+    k: usize,
+    steps: usize,
+) -> Result<f64> {
+    reset_to(world, object, &frames[k])?;
     // The delay line: the targets of the frames before, held over their physics steps.
     let past: Vec<[f32; NUM_JOINTS]> = frames[k.saturating_sub(4)..=k]
         .iter()
@@ -346,21 +380,25 @@ pub struct DynamicsDiagnosisConfig {
     /// a healthy recording of the same robot): a friction that differs from it is then an
     /// effect.
     pub calibrate: bool,
-    /// What a healthy recording of the same robot gave ([`dynamics_reference`]): its
-    /// calibration becomes the baseline's (so a friction that differs from it is an effect)
-    /// and its model-form floor is set apart from the effects. Default none: the model-form
-    /// floor is then unknown, and any difference of engine counts as unexplained.
+    /// What a healthy recording of the same robot gave ([`dynamics_reference`]): its model
+    /// (calibration and effects) becomes the baseline, so what differs from it is an effect
+    /// (a friction included), and its model-form floor is set apart from the effects. Default
+    /// none: the model-form floor is then unknown, and any difference of engine counts as
+    /// unexplained.
     pub reference: Option<DynamicsReference>,
 }
 
 /// What the dynamics tier measures on a healthy recording of a robot, to diagnose its other
-/// recordings against: the calibration and the model-form floor.
+/// recordings against: the robot's fitted model and the model-form floor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DynamicsReference {
-    /// The calibrated foot friction.
-    pub foot_friction: f64,
-    /// Held-out gap of the calibrated model on the healthy recording.
+    /// The healthy robot's model: the baseline with the calibrated foot friction and the
+    /// effects the healthy recording itself showed (a deployment stack's own latency, say).
+    pub model: DynamicsModel,
+    /// The effects named on the healthy recording, in the order added.
+    pub effects: Vec<DynamicsEffect>,
+    /// Held-out gap of that model on the healthy recording.
     pub gap: f64,
     /// Its noise floor there.
     pub noise_floor: f64,
@@ -369,10 +407,11 @@ pub struct DynamicsReference {
     pub model_form_floor: f64,
 }
 
-/// Measures the calibration and model-form floor on `frames`, a recording of the robot with
-/// nothing missing from `baseline` (before a change, or a known-good run), for
-/// [`DynamicsDiagnosisConfig::reference`]. The recording should move as the ones it will be
-/// compared with (the floor is in the gap's units, which depend on the motion).
+/// Measures the model and the model-form floor of a robot on `frames`, a recording of it in
+/// good order (before a change, or a known-good run), for
+/// [`DynamicsDiagnosisConfig::reference`]: the other recordings are then diagnosed for what
+/// differs from it. The recording should move as the ones it will be compared with (the
+/// floor is in the gap's units, which depend on the motion).
 pub fn dynamics_reference(
     frames: &[RecordedFrame],
     baseline: &DynamicsModel,
@@ -382,14 +421,14 @@ pub fn dynamics_reference(
         frames,
         baseline,
         &DynamicsDiagnosisConfig {
-            max_effects: 0,
             calibrate: true,
             reference: None,
             ..config.clone()
         },
     )?;
     Ok(DynamicsReference {
-        foot_friction: d.model.foot_friction,
+        model: d.model,
+        effects: d.effects,
         gap: d.gap_after,
         noise_floor: d.noise_floor,
         model_form_floor: (d.gap_after - d.noise_floor).max(0.0),
@@ -492,7 +531,7 @@ fn errors(
     let mut world = model.world()?;
     starts
         .iter()
-        .map(|&k| segment_error(&mut world, frames, k, steps))
+        .map(|&k| segment_error(&mut world, &model.object, frames, k, steps))
         .collect()
 }
 
@@ -516,13 +555,14 @@ pub fn diagnose_dynamics(
     use rayon::prelude::*;
     let h = config.segment_steps.max(1);
     let (dyn_f, base_velocity) = dyn_frames_estimated(frames)?;
-    let reference_friction = config
-        .reference
-        .as_ref()
-        .map(|r| DynamicsEffect::FootFriction {
-            coefficient: r.foot_friction,
-        });
-    let baseline = &reference_friction.map_or_else(|| baseline.clone(), |f| baseline.with(&f));
+    // Against a reference: its model (the recording's own object kept) is the baseline.
+    let baseline = &config.reference.as_ref().map_or_else(
+        || baseline.clone(),
+        |r| DynamicsModel {
+            object: baseline.object,
+            ..r.model.clone()
+        },
+    );
     let calibrate = config.calibrate && config.reference.is_none();
     // Segments start where the robot is upright (tilt below 30 degrees) with two feet or more
     // down: a reset cannot place a fallen robot from the recorded fields.
@@ -635,18 +675,10 @@ pub fn diagnose_dynamics(
         None
     };
     let gap_after = mean(&cur_hold);
-    // The floor: the final model against recordings it makes itself from the first recorded
-    // state with the recorded targets and the same measurement noise (three noise seeds,
-    // averaged: one is too noisy a yardstick).
-    let targets: Vec<[f32; NUM_JOINTS]> = dyn_f.iter().map(|f| f.q_target).collect();
-    let own: Vec<f64> = (0..3u64)
-        .into_par_iter()
-        .map(|i| {
-            let own = record_rollout(&model, &dyn_f[0], &targets, config.seed.wrapping_add(i))?;
-            Ok(mean(&errors(&model, &dyn_frames(&own)?, &hold, h)?))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let floor = mean(&own);
+    // The noise floor: the final model against its own recordings of the held-out segments,
+    // from the recorded states with the recorded targets and the same measurement noise
+    // (three noise seeds, averaged: one is too noisy a yardstick).
+    let floor = noise_floor(&model, &dyn_f, &hold, h, config.seed)?;
     // The model-form floor: with a reference, the healthy recording's gap (noise and what the
     // model's form leaves: another engine's or the real robot's contacts and joints) above
     // this recording's noise floor; the gap is unexplained beyond 1.25 times the reference's
@@ -768,41 +800,85 @@ fn frame_of(
     }
 }
 
-/// Rolls `model` out from `start` with `targets` (one per control step) and records it.
-fn record_rollout(
+/// Control steps the model's own recording of a segment runs before the segment, so that
+/// what a reset cannot set from the recorded fields (the object's motion, the contacts'
+/// state, the rotors' memory) has evolved as in a real recording: 0.1 s.
+const LEAD_IN_STEPS: usize = 5;
+
+/// The segment from `frames[k]` as `model` itself would record it: reset to the recorded
+/// state [`LEAD_IN_STEPS`] before it, rolled out with the recorded targets through the
+/// segment's `steps` control steps, recorded with measurement noise; the recorded frames
+/// before the reset (their targets prime the delay line) lead. Returns the frames and the
+/// index of the segment's start in them.
+fn record_segment(
     model: &DynamicsModel,
-    start: &DynFrame,
-    targets: &[[f32; NUM_JOINTS]],
-    seed: u64,
-) -> Result<Vec<RecordedFrame>> {
-    let mut world = model.world()?;
-    reset_to(&mut world, start)?;
-    world.prime_targets(&vec![start.q_target; 8]);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    world: &mut World,
+    frames: &[DynFrame],
+    k: usize,
+    steps: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<(Vec<DynFrame>, usize)> {
+    let k0 = k.saturating_sub(LEAD_IN_STEPS);
+    let start = &frames[k0];
+    reset_to(world, &model.object, start)?;
+    let lead = k0.min(4);
+    let past: Vec<[f32; NUM_JOINTS]> = frames[k0 - lead..=k0]
+        .iter()
+        .flat_map(|f| std::iter::repeat_n(f.q_target, DECIMATION))
+        .collect();
+    world.prime_targets(&past);
     let mut readout = ContactReadout::default();
-    let mut out = Vec::with_capacity(targets.len());
     let start_contact = start
         .foot_contact
         .map(|c| if c { 2.0 * CONTACT_N } else { 0.0 });
-    out.push(frame_of(
-        &world,
-        0.0,
-        &start.q_target,
-        start_contact,
-        &mut rng,
-    ));
-    for (i, t) in targets.iter().enumerate().skip(1) {
+    let mut out = vec![frame_of(world, 0.0, &start.q_target, start_contact, rng)];
+    for (i, f) in frames[k0 + 1..=k + steps].iter().enumerate() {
         let mut foot_max = [0.0f32; 4];
         for _ in 0..DECIMATION {
-            world.step(t)?;
+            world.step(&f.q_target)?;
             world.contacts_into(&mut readout);
             for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
                 *m = m.max(x);
             }
         }
-        out.push(frame_of(&world, i as f64 * 0.02, t, foot_max, &mut rng));
+        out.push(frame_of(
+            world,
+            (i + 1) as f64 * 0.02,
+            &f.q_target,
+            foot_max,
+            rng,
+        ));
     }
-    Ok(out)
+    let mut own = Vec::with_capacity(lead + out.len());
+    own.extend(frames[k0 - lead..k0].iter().map(DynFrame::clone));
+    own.extend(dyn_frames(&out)?);
+    Ok((own, lead + (k - k0)))
+}
+
+/// The noise floor of `model` on the segments starting at `starts`: its error against its
+/// own recordings of them (three noise seeds), what resets and measurement noise alone leave.
+fn noise_floor(
+    model: &DynamicsModel,
+    frames: &[DynFrame],
+    starts: &[usize],
+    steps: usize,
+    seed: u64,
+) -> Result<f64> {
+    use rayon::prelude::*;
+    let per_seed: Vec<f64> = (0..3u64)
+        .into_par_iter()
+        .map(|i| {
+            let mut world = model.world()?;
+            let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(i));
+            let mut errs = Vec::with_capacity(starts.len());
+            for &k in starts {
+                let (own, at) = record_segment(model, &mut world, frames, k, steps, &mut rng)?;
+                errs.push(segment_error(&mut world, &model.object, &own, at, steps)?);
+            }
+            Ok(mean(&errs))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(mean(&per_seed))
 }
 
 /// A "measured" recording of the Go1 under a `truth` model with hidden effects: it stands for
@@ -819,8 +895,12 @@ pub fn generate_dynamics(
     let default = default_joint_pos();
     world.place_robot([0.0, 0.0, 0.28], [1.0, 0.0, 0.0, 0.0], &default, [0.0; 3])?;
     world.set_object(
-        &object_spec(),
-        [0.0, 0.0, 0.28 + 0.093 + 0.051],
+        &truth.object,
+        [
+            0.0,
+            0.0,
+            0.28 + 0.093 + 0.001 + truth.object.shape.rest_height_m(),
+        ],
         [1.0, 0.0, 0.0, 0.0],
         [0.0; 3],
     )?;
@@ -876,13 +956,22 @@ pub fn generate_dynamics(
             &mut rng,
         ));
     }
+    let object = match truth.object.shape {
+        ObjectShape::Cylinder { radius_m, length_m } => locotouch_tactile::ObjectShape::Cylinder {
+            radius_m: f64::from(radius_m),
+            length_m: f64::from(length_m),
+        },
+        ObjectShape::Box { size_m } => locotouch_tactile::ObjectShape::Box {
+            size_m: size_m.map(f64::from),
+        },
+        ObjectShape::Sphere { radius_m } => locotouch_tactile::ObjectShape::Sphere {
+            radius_m: f64::from(radius_m),
+        },
+    };
     let header = RecordingHeader {
         sensor: "go1_back_17x13".into(),
-        object: locotouch_tactile::ObjectShape::Cylinder {
-            radius_m: 0.05,
-            length_m: 0.3,
-        },
-        mass_kg: 1.0,
+        object,
+        mass_kg: f64::from(truth.object.mass_kg),
         rate_hz: 50.0,
     };
     // The taxel maps: the baseline sensor model (with its flips) on the recorded object poses,
@@ -907,7 +996,7 @@ mod tests {
         let f = dyn_frames(&frames).unwrap();
         let mut w = m.world().unwrap();
         for k in [10usize, 40, 70] {
-            reset_to(&mut w, &f[k]).unwrap();
+            reset_to(&mut w, &m.object, &f[k]).unwrap();
             let s = w.robot_state();
             for j in 0..NUM_JOINTS {
                 assert!((s.q[j] - f[k].q[j]).abs() < 1e-4);
@@ -915,7 +1004,7 @@ mod tests {
             }
             // Same model, recorded targets: after 0.1 s the joints are within measurement
             // noise plus what the reset cannot know (the object's and feet's exact state).
-            let err = segment_error(&mut w, &f, k, 5).unwrap();
+            let err = segment_error(&mut w, &m.object, &f, k, 5).unwrap();
             assert!(err < 0.5, "segment {k}: normalised error {err}");
         }
     }

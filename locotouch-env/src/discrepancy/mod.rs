@@ -30,9 +30,16 @@
 //! their own (`locotouch_tests::skins`) and the confusion table on them.
 //!
 //!
-//! The dynamics tier (feature `sim`): [`DynamicsModel`] and [`DynamicsEffect`]
-//! (`actuator_latency`, `foot_compliance`, `foot_friction`, `base_mass`), [`generate_dynamics`]
-//! and [`diagnose_dynamics`] (short rollouts of the rapier world from recorded states).
+//! The dynamics tier (feature `sim`): [`DynamicsModel`] (the real Go1's rotor inertia
+//! included) and [`DynamicsEffect`] (`actuator_latency`, `foot_compliance`, `foot_friction`,
+//! `base_mass`, `rotor_inertia`), [`generate_dynamics`] and [`diagnose_dynamics`] (short
+//! rollouts of the rapier world from recorded states; the feet's friction calibrated apart;
+//! stand-in effects left out one at a time). [`dynamics_reference`] measures a healthy
+//! recording of the same robot (its fitted model, its model-form floor: what another engine's
+//! or the real robot's contacts leave) to diagnose the others against. [`leg_odometry`]
+//! estimates the base velocity a real Go1 does not measure; the tier uses it when a recording
+//! has none. The `tests` crate holds a MuJoCo Go1 generator (`tests/scripts`) and the
+//! confusion table on it.
 //!
 //! ```
 //! use locotouch_env::discrepancy::{
