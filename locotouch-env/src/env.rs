@@ -553,7 +553,7 @@ pub struct TransportEnv {
 }
 
 /// The world's object shape in the tactile crate's terms (both put a cylinder's axis on local y).
-fn tactile_shape(shape: ObjectShape) -> locotouch_tactile::ObjectShape {
+pub(crate) fn tactile_shape(shape: ObjectShape) -> locotouch_tactile::ObjectShape {
     match shape {
         ObjectShape::Cylinder { radius_m, length_m } => locotouch_tactile::ObjectShape::Cylinder {
             radius_m: f64::from(radius_m),

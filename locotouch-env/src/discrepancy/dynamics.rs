@@ -956,18 +956,7 @@ pub fn generate_dynamics(
             &mut rng,
         ));
     }
-    let object = match truth.object.shape {
-        ObjectShape::Cylinder { radius_m, length_m } => locotouch_tactile::ObjectShape::Cylinder {
-            radius_m: f64::from(radius_m),
-            length_m: f64::from(length_m),
-        },
-        ObjectShape::Box { size_m } => locotouch_tactile::ObjectShape::Box {
-            size_m: size_m.map(f64::from),
-        },
-        ObjectShape::Sphere { radius_m } => locotouch_tactile::ObjectShape::Sphere {
-            radius_m: f64::from(radius_m),
-        },
-    };
+    let object = crate::env::tactile_shape(truth.object.shape);
     let header = RecordingHeader {
         sensor: "go1_back_17x13".into(),
         object,
