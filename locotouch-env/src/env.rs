@@ -552,6 +552,23 @@ pub struct TransportEnv {
     curriculum: Curriculum,
 }
 
+/// A tactile-crate object shape (a recording's) in the world's terms, the inverse of
+/// [`tactile_shape`].
+pub(crate) fn world_shape(shape: locotouch_tactile::ObjectShape) -> ObjectShape {
+    match shape {
+        locotouch_tactile::ObjectShape::Cylinder { radius_m, length_m } => ObjectShape::Cylinder {
+            radius_m: radius_m as f32,
+            length_m: length_m as f32,
+        },
+        locotouch_tactile::ObjectShape::Box { size_m } => ObjectShape::Box {
+            size_m: size_m.map(|x| x as f32),
+        },
+        locotouch_tactile::ObjectShape::Sphere { radius_m } => ObjectShape::Sphere {
+            radius_m: radius_m as f32,
+        },
+    }
+}
+
 /// The world's object shape in the tactile crate's terms (both put a cylinder's axis on local y).
 pub(crate) fn tactile_shape(shape: ObjectShape) -> locotouch_tactile::ObjectShape {
     match shape {

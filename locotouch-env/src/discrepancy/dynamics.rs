@@ -113,20 +113,7 @@ impl DynamicsModel {
     /// This model carrying the object a recording's header names (its shape and mass; the
     /// surface stays this model's).
     pub fn with_recorded_object(&self, header: &RecordingHeader) -> Self {
-        let shape = match header.object {
-            locotouch_tactile::ObjectShape::Cylinder { radius_m, length_m } => {
-                ObjectShape::Cylinder {
-                    radius_m: radius_m as f32,
-                    length_m: length_m as f32,
-                }
-            }
-            locotouch_tactile::ObjectShape::Box { size_m } => ObjectShape::Box {
-                size_m: size_m.map(|x| x as f32),
-            },
-            locotouch_tactile::ObjectShape::Sphere { radius_m } => ObjectShape::Sphere {
-                radius_m: radius_m as f32,
-            },
-        };
+        let shape = crate::env::world_shape(header.object);
         let mut m = self.clone();
         m.object.shape = shape;
         m.object.mass_kg = header.mass_kg as f32;
@@ -243,18 +230,20 @@ fn dyn_frames_estimated(frames: &[RecordedFrame]) -> Result<(Vec<DynFrame>, Base
         1.0 / (DECIMATION as f64 * 0.005),
         &super::LegOdometryConfig::default(),
     )?;
-    let filled: Vec<RecordedFrame> = frames
-        .iter()
-        .zip(v)
-        .map(|(f, v)| RecordedFrame {
-            base_lin_vel: Some(v),
-            ..f.clone()
-        })
-        .collect();
-    Ok((dyn_frames(&filled)?, BaseVelocitySource::LegOdometry))
+    let mut out = dyn_frames_with(frames, true)?;
+    for (f, v) in out.iter_mut().zip(v) {
+        f.base_lin_vel = v.map(|x| x as f32);
+    }
+    Ok((out, BaseVelocitySource::LegOdometry))
 }
 
 fn dyn_frames(frames: &[RecordedFrame]) -> Result<Vec<DynFrame>> {
+    dyn_frames_with(frames, false)
+}
+
+/// The frames' dynamics fields; with `estimated_velocity`, `base_lin_vel` may be missing (it
+/// is left zero for the caller to fill).
+fn dyn_frames_with(frames: &[RecordedFrame], estimated_velocity: bool) -> Result<Vec<DynFrame>> {
     let f32s = |v: &[f64]| -> Vec<f32> { v.iter().map(|x| *x as f32).collect() };
     frames
         .iter()
@@ -274,7 +263,11 @@ fn dyn_frames(frames: &[RecordedFrame]) -> Result<Vec<DynFrame>> {
                 dq: arr12(f.dq, "dq")?,
                 q_target: arr12(f.q_target, "q_target")?,
                 gravity: arr3(f.gravity, "gravity")?,
-                base_lin_vel: arr3(f.base_lin_vel, "base_lin_vel")?,
+                base_lin_vel: if estimated_velocity {
+                    [0.0; 3]
+                } else {
+                    arr3(f.base_lin_vel, "base_lin_vel")?
+                },
                 base_ang_vel: arr3(f.base_ang_vel, "base_ang_vel")?,
                 foot_contact: f.foot_contact.ok_or_else(|| missing(i, "foot_contact"))?,
                 object_in_base: std::array::from_fn(|k| o[k]),
@@ -320,6 +313,41 @@ fn reset_to(world: &mut World, object: &ObjectSpec, f: &DynFrame) -> Result<()> 
     Ok(())
 }
 
+/// Resets `world` into `frames[k]` and primes its actuator delay line with the targets of the
+/// frames before (up to four), each held over its physics steps.
+fn reset_and_prime(
+    world: &mut World,
+    object: &ObjectSpec,
+    frames: &[DynFrame],
+    k: usize,
+) -> Result<()> {
+    reset_to(world, object, &frames[k])?;
+    let past: Vec<[f32; NUM_JOINTS]> = frames[k.saturating_sub(4)..=k]
+        .iter()
+        .flat_map(|f| std::iter::repeat_n(f.q_target, DECIMATION))
+        .collect();
+    world.prime_targets(&past);
+    Ok(())
+}
+
+/// One control step (its physics steps) towards `target`; returns each foot's peak contact
+/// force over it, N.
+fn control_step(
+    world: &mut World,
+    target: &[f32; NUM_JOINTS],
+    readout: &mut ContactReadout,
+) -> Result<[f32; 4]> {
+    let mut foot_max = [0.0f32; 4];
+    for _ in 0..DECIMATION {
+        world.step(target)?;
+        world.contacts_into(readout);
+        for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
+            *m = m.max(x);
+        }
+    }
+    Ok(foot_max)
+}
+
 /// The error of one segment: rollout from `frames[k]` over `steps` control steps.
 fn segment_error(
     world: &mut World,
@@ -328,24 +356,11 @@ fn segment_error(
     k: usize,
     steps: usize,
 ) -> Result<f64> {
-    reset_to(world, object, &frames[k])?;
-    // The delay line: the targets of the frames before, held over their physics steps.
-    let past: Vec<[f32; NUM_JOINTS]> = frames[k.saturating_sub(4)..=k]
-        .iter()
-        .flat_map(|f| std::iter::repeat_n(f.q_target, DECIMATION))
-        .collect();
-    world.prime_targets(&past);
+    reset_and_prime(world, object, frames, k)?;
     let mut readout = ContactReadout::default();
     let mut err = 0.0;
     for f in &frames[k + 1..=k + steps] {
-        let mut foot_max = [0.0f32; 4];
-        for _ in 0..DECIMATION {
-            world.step(&f.q_target)?;
-            world.contacts_into(&mut readout);
-            for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
-                *m = m.max(x);
-            }
-        }
+        let foot_max = control_step(world, &f.q_target, &mut readout)?;
         let s = world.robot_state();
         let mut e = 0.0;
         for j in 0..NUM_JOINTS {
@@ -621,23 +636,21 @@ pub fn diagnose_dynamics(
     // Leave one out: an effect whose removal from the final model does not lower the held-out
     // fit significantly was a stand-in for the others (a greedy search picks first what
     // explains part of several effects) and goes.
-    if effects.len() > 1 {
-        let mut k = 0;
-        while k < effects.len() && effects.len() > 1 {
-            let without = effects
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| *i != k)
-                .fold(baseline.clone(), |m, (_, e)| m.with(e));
-            let hold_without = errors(&without, &dyn_f, &hold, h)?;
-            if significant_gain(&hold_without, &cur_hold) {
-                k += 1;
-            } else {
-                effects.remove(k);
-                gaps.remove(k);
-                model = without;
-                cur_hold = hold_without;
-            }
+    let mut k = 0;
+    while k < effects.len() && effects.len() > 1 {
+        let without = effects
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != k)
+            .fold(baseline.clone(), |m, (_, e)| m.with(e));
+        let hold_without = errors(&without, &dyn_f, &hold, h)?;
+        if significant_gain(&hold_without, &cur_hold) {
+            k += 1;
+        } else {
+            effects.remove(k);
+            gaps.remove(k);
+            model = without;
+            cur_hold = hold_without;
         }
     }
     // Calibration: the feet's friction is an engine-level parameter (engines and real feet
@@ -820,27 +833,15 @@ fn record_segment(
 ) -> Result<(Vec<DynFrame>, usize)> {
     let k0 = k.saturating_sub(LEAD_IN_STEPS);
     let start = &frames[k0];
-    reset_to(world, &model.object, start)?;
+    reset_and_prime(world, &model.object, frames, k0)?;
     let lead = k0.min(4);
-    let past: Vec<[f32; NUM_JOINTS]> = frames[k0 - lead..=k0]
-        .iter()
-        .flat_map(|f| std::iter::repeat_n(f.q_target, DECIMATION))
-        .collect();
-    world.prime_targets(&past);
     let mut readout = ContactReadout::default();
     let start_contact = start
         .foot_contact
         .map(|c| if c { 2.0 * CONTACT_N } else { 0.0 });
     let mut out = vec![frame_of(world, 0.0, &start.q_target, start_contact, rng)];
     for (i, f) in frames[k0 + 1..=k + steps].iter().enumerate() {
-        let mut foot_max = [0.0f32; 4];
-        for _ in 0..DECIMATION {
-            world.step(&f.q_target)?;
-            world.contacts_into(&mut readout);
-            for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
-                *m = m.max(x);
-            }
-        }
+        let foot_max = control_step(world, &f.q_target, &mut readout)?;
         out.push(frame_of(
             world,
             (i + 1) as f64 * 0.02,
@@ -940,14 +941,7 @@ pub fn generate_dynamics(
             };
             default[k] + step + knot_a[k] + s * (knot_b[k] - knot_a[k])
         });
-        let mut foot_max = [0.0f32; 4];
-        for _ in 0..DECIMATION {
-            world.step(&target)?;
-            world.contacts_into(&mut readout);
-            for (m, x) in foot_max.iter_mut().zip(readout.foot_force_n) {
-                *m = m.max(x);
-            }
-        }
+        let foot_max = control_step(&mut world, &target, &mut readout)?;
         frames.push(frame_of(
             &world,
             (i + 1) as f64 * 0.02,

@@ -33,6 +33,15 @@ fn v3(v: Vector) -> Vector3<f64> {
     Vector3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
 }
 
+/// Joint torques as a generalised force (zero on the base).
+fn on_joints(tau: impl IntoIterator<Item = f64>) -> Generalised {
+    let mut g = Generalised::zeros();
+    for (k, t) in tau.into_iter().take(NUM_JOINTS).enumerate() {
+        g[6 + k] = t;
+    }
+    g
+}
+
 fn skew(r: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
 }
@@ -104,7 +113,7 @@ impl World {
         &mut self,
         tau: &[f32; NUM_JOINTS],
         axes: &[Vector; NUM_JOINTS],
-    ) -> SVector<f64, N> {
+    ) -> Generalised {
         let saved = self.state.clone();
         let (before, mass) = self.generalised(axes);
         self.apply_joint_torques(tau, axes);
@@ -114,11 +123,7 @@ impl World {
         let (after, _) = self.generalised(&axes_after);
         self.state = saved;
         self.pipeline = PhysicsPipeline::new();
-        let mut motor = Generalised::zeros();
-        for k in 0..NUM_JOINTS {
-            motor[6 + k] = f64::from(tau[k]);
-        }
-        mass * (after - before) / f64::from(self.config.dt_s) - motor
+        mass * (after - before) / f64::from(self.config.dt_s) - on_joints(tau.map(f64::from))
     }
 
     /// The joint torques the links receive from motors producing `tau` (N m) through rotors
@@ -133,19 +138,12 @@ impl World {
         let (velocity, mass) = self.generalised(axes);
         let rotor: [f64; NUM_JOINTS] =
             std::array::from_fn(|k| f64::from(self.config.armature_kg_m2[k % 3]));
-        let mut motor = Generalised::zeros();
-        for k in 0..NUM_JOINTS {
-            motor[6 + k] = f64::from(tau[k]);
-        }
+        let motor = on_joints(tau.map(f64::from));
         let external = match (external, &self.state.armature_prev) {
             (Some(e), _) => e,
             (None, Some(p)) => {
                 let acc = (velocity - p.velocity) / f64::from(self.config.dt_s);
-                let mut on_links = Generalised::zeros();
-                for k in 0..NUM_JOINTS {
-                    on_links[6 + k] = p.on_links[k];
-                }
-                mass * acc - on_links
+                mass * acc - on_joints(p.on_links)
             }
             // Without a trial step after a placement: at rest in equilibrium.
             (None, None) => -motor,
