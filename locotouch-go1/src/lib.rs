@@ -71,6 +71,7 @@ mod deploy;
 mod echo_robot;
 mod error;
 mod fault_proxy;
+pub mod kinematics;
 mod operator;
 mod policy_loop;
 mod protocol;
@@ -104,7 +105,10 @@ pub use record::{FOOT_CONTACT_RAW, RunRecorder, StepRecord, recorded_frame};
 pub use runtime::{
     Latest, LoopHandle, LoopReport, LoopSlots, Read, StateClock, Worker, spawn_low_level,
 };
-pub use safety::{Button, Fault, Mode, SafetyConfig, Supervisor, TickInput, TickOutput};
+pub use safety::{
+    Button, Fault, LevelLieDown, LieDown, Mode, ObjectBalance, SafetyConfig, Supervisor, TickInput,
+    TickOutput,
+};
 #[cfg(feature = "sim")]
 pub use sim_robot::{SimGo1, SimGo1Config, SimReport, SimStatus, SimTactile};
 pub use tactile_loop::{

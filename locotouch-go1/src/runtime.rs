@@ -351,7 +351,8 @@ pub fn spawn_low_level(
             [0.0f32; NUM_JOINTS],
             [0.0f32; NUM_JOINTS],
         );
-        let (mut action_seq, mut button_seq) = (None, None);
+        let mut gravity = None;
+        let (mut action_seq, mut button_seq, mut tactile_seq) = (None, None, None);
         while !flag.load(Ordering::Relaxed) {
             let tick_at = wait_for(&mut next, period);
             jitter.tick(tick_at, period);
@@ -364,6 +365,7 @@ pub fn spawn_low_level(
                     state.joint_velocities(),
                     state.joint_torques(),
                 );
+                gravity = Some(state.imu.projected_gravity());
                 slots.state.publish(state);
             }
             let now = Instant::now();
@@ -372,6 +374,7 @@ pub fn spawn_low_level(
                 q,
                 dq,
                 tau_est: tau,
+                projected_gravity_in_base: gravity,
                 state_age_s: (now - last_state_at).as_secs_f64() + latency_s,
                 ..TickInput::default()
             };
@@ -391,6 +394,14 @@ pub fn spawn_low_level(
             {
                 button_seq = Some(seq);
                 input.button = Some(b);
+            }
+            if let Some(t) = &slots.tactile
+                && supervisor.mode() == Mode::LieDown
+                && let Read::Value { value, seq, .. } = t.try_read()
+                && tactile_seq != Some(seq)
+            {
+                tactile_seq = Some(seq);
+                input.contact_centroid_in_base = supervisor.contact_centroid(&value);
             }
             if let Some(t) = &slots.tactile {
                 input.tactile_age_s = Some(match t.try_stamp() {

@@ -1,7 +1,9 @@
 //! The deployment state machine and its safety rules.
 //!
 //! Modes, driven by the gamepad as on the authors' robot: down -> lie down, up -> stand up
-//! (both interpolate over 2 s), left -> policy, right -> zero-command policy. In the policy
+//! (both over 2 s), left -> policy, right -> zero-command policy. The stand-up interpolates each
+//! joint as the authors'; the lie-down by default keeps the back level and the carried object
+//! centred ([`LieDown::Level`]; the authors' joint interpolation is [`LieDown::Joints`]). In the policy
 //! modes any `|0.25 a|` above 1.8 rad, a NaN action or a stale tactile stream moves the robot
 //! to standing; a missed state for more than 50 ms, or the SDK's power protection, moves it to
 //! damping. Every fault is reported with its reason. Joint targets are always clamped to the
@@ -10,7 +12,9 @@
 use serde::{Deserialize, Serialize};
 
 use locotouch_env::{ActionMap, NUM_JOINTS, default_joint_pos, sdk_target_limits};
+use locotouch_tactile::{SensorLayout, TaxelMap};
 
+use crate::kinematics;
 use crate::protocol::{LowCmd, MODE_DAMPING, MotorCmd, to_wire_order};
 
 /// The robot's mode.
@@ -103,6 +107,9 @@ pub struct SafetyConfig {
     pub policy_kd: f32,
     /// The lying pose, rad. Default hips 0, thighs 1.2, calves -2.7 (folded, inside the SDK limits).
     pub lie_pose: [f32; NUM_JOINTS],
+    /// How the robot moves to the lying pose. Default [`LieDown::Level`] (the authors' joint-space
+    /// interpolation rolls a carried cylinder off the back).
+    pub lie_down: LieDown,
     /// The action map (default pose, 0.25 scale). The standing pose is its default pose.
     pub action_map: ActionMap,
     /// Power-protection level 1..=10: the limit is `level / 10 * 1000 W`. Default 10.
@@ -129,6 +136,7 @@ impl Default for SafetyConfig {
             policy_kp: 25.0,
             policy_kd: 0.5,
             lie_pose: lie,
+            lie_down: LieDown::default(),
             action_map: ActionMap {
                 default_joint_pos: default_joint_pos(),
                 ..ActionMap::default()
@@ -137,6 +145,102 @@ impl Default for SafetyConfig {
             power_trip_count: 10,
         }
     }
+}
+
+/// How the supervisor moves the robot from its stance to the lying pose, over
+/// [`SafetyConfig::interpolation_s`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum LieDown {
+    /// The authors' deployment: each joint interpolated linearly from where it was to the lying
+    /// pose. The back tilts with the stance it starts from (a trotting policy stops on a
+    /// diagonal pair, pitched and rolled by about 0.05 rad), and a cylinder on it rolls off.
+    Joints,
+    /// The feet move in the base frame (see [`LevelLieDown`]); the back is kept level, or tilted
+    /// to keep the carried object centred on the skin.
+    Level(LevelLieDown),
+}
+
+impl Default for LieDown {
+    fn default() -> Self {
+        LieDown::Level(LevelLieDown::default())
+    }
+}
+
+/// The level lie-down: a lifted foot is first put down to the ground (the lowest foot along
+/// gravity), then the feet move in the base frame from there to the lying pose's on a smooth
+/// profile (still at both ends), every foot target turned by a roll and pitch correction that
+/// integrates the IMU's tilt error (`TickInput::projected_gravity_in_base`). The tilt it drives
+/// to is zero, or, with [`ObjectBalance`], the tilt that rolls the object on the back toward the
+/// skin's centre (a cylinder on a level back keeps whatever speed it had: nothing else stops it).
+/// Without an IMU reading the motion is uncorrected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LevelLieDown {
+    /// Integral gain on the tilt error (roll and pitch), 1/s: the tilt's time constant is its
+    /// inverse. Default 15 (on the simulated Go1, 30 oscillates at the stand gains).
+    pub gain_per_s: f32,
+    /// Largest correction, rad, on roll and on pitch. Default 0.3.
+    pub max_correction_rad: f32,
+    /// Keep the carried object centred from the skin's contact map (`None`: keep level).
+    /// Default on.
+    pub balance: Option<ObjectBalance>,
+}
+
+impl Default for LevelLieDown {
+    fn default() -> Self {
+        Self {
+            gain_per_s: 15.0,
+            max_correction_rad: 0.3,
+            balance: Some(ObjectBalance::default()),
+        }
+    }
+}
+
+/// Balancing the carried object during the level lie-down: the back is tilted by
+/// `-(kp x + kd v)` in pitch (and `+(kp y + kd v)` in roll), `x, y` the skin's contact centroid
+/// in the base frame and `v` its filtered rate, so that the object rolls back to the centre, as a
+/// ball on a tilting plate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObjectBalance {
+    /// Tilt per metre of offset from the skin's centre, rad/m. Default 0.5 (with a rolling
+    /// solid cylinder's `2/3 g` of acceleration per rad of tilt, a 1.8 rad/s loop).
+    pub kp_rad_per_m: f32,
+    /// Tilt per m/s of the contact's velocity, rad s/m. Default 0.45 (damping ratio about 0.8).
+    pub kd_rad_s_per_m: f32,
+    /// Largest commanded tilt, rad. Default 0.08.
+    pub max_tilt_rad: f32,
+    /// Time constant of the contact velocity's low-pass filter, s. Default 0.1 (the centroid
+    /// moves in steps of half a taxel pitch, 7 mm, at the skin's 40 Hz).
+    pub velocity_time_constant_s: f32,
+    /// Where the taxels are (the skin the maps come from). Default the Go1 back skin.
+    pub layout: SensorLayout,
+}
+
+impl Default for ObjectBalance {
+    fn default() -> Self {
+        Self {
+            kp_rad_per_m: 0.5,
+            kd_rad_s_per_m: 0.45,
+            max_tilt_rad: 0.08,
+            velocity_time_constant_s: 0.1,
+            layout: SensorLayout::go1_back(),
+        }
+    }
+}
+
+/// The level lie-down's memory.
+#[derive(Debug, Clone, Copy, Default)]
+struct LevelState {
+    /// Where the feet start, m (base frame; lifted feet put down).
+    from_feet: Option<[[f32; 3]; 4]>,
+    /// The roll and pitch correction, rad.
+    correction_rad: [f32; 2],
+    /// The last contact centroid (x, y), m, and when it came, s.
+    contact: Option<([f32; 2], f64)>,
+    /// The contact's filtered velocity, m/s.
+    contact_vel: [f32; 2],
 }
 
 /// What the supervisor reads at each low-level tick.
@@ -150,6 +254,11 @@ pub struct TickInput {
     pub dq: [f32; NUM_JOINTS],
     /// Estimated joint torques, N m.
     pub tau_est: [f32; NUM_JOINTS],
+    /// Gravity's direction in the base frame from the IMU (unit vector; `None` without one).
+    pub projected_gravity_in_base: Option<[f32; 3]>,
+    /// The skin's contact centroid (x, y) in the base frame, m, when a new tactile map came
+    /// since the last tick and has contact ([`Supervisor::contact_centroid`]).
+    pub contact_centroid_in_base: Option<[f32; 2]>,
     /// Age of the last LowState, s.
     pub state_age_s: f64,
     /// Age of the last tactile frame, s (`None` without a tactile policy).
@@ -185,6 +294,8 @@ pub struct Supervisor {
     power_counter: u32,
     last_fault: Option<Fault>,
     policy_since_s: f64,
+    level: LevelState,
+    last_tick_s: Option<f64>,
 }
 
 impl Supervisor {
@@ -199,6 +310,8 @@ impl Supervisor {
             power_counter: 0,
             last_fault: None,
             policy_since_s: 0.0,
+            level: LevelState::default(),
+            last_tick_s: None,
         }
     }
 
@@ -217,6 +330,7 @@ impl Supervisor {
         self.mode = mode;
         self.from = input.q;
         self.started_s = input.now_s;
+        self.level = LevelState::default();
     }
 
     fn clamp(targets: &mut [f32; NUM_JOINTS]) {
@@ -234,9 +348,104 @@ impl Supervisor {
         (out, s >= 1.0)
     }
 
+    /// Where a carried object rests on the skin, from a tactile map (the centroid of its active
+    /// taxels in the base frame, m), for [`TickInput::contact_centroid_in_base`]. `None` without
+    /// contact, without a balancing lie-down, or for a map of another size than its layout.
+    pub fn contact_centroid(&self, map: &TaxelMap) -> Option<[f32; 2]> {
+        let LieDown::Level(LevelLieDown {
+            balance: Some(b), ..
+        }) = &self.config.lie_down
+        else {
+            return None;
+        };
+        map.contact_centroid_in_base(&b.layout)
+            .map(|c| c.map(|v| v as f32))
+    }
+
+    /// The level lie-down's targets at `input` (see [`LevelLieDown`]).
+    fn level_lie_down(
+        &mut self,
+        level: &LevelLieDown,
+        input: &TickInput,
+        dt_s: f32,
+    ) -> [f32; NUM_JOINTS] {
+        let gravity = input.projected_gravity_in_base.filter(|g| {
+            g.iter().all(|v| v.is_finite()) && g.iter().map(|v| v * v).sum::<f32>() > 0.25
+        });
+        let from = *self.level.from_feet.get_or_insert_with(|| {
+            let mut feet = kinematics::feet_in_base(&self.from);
+            // Every foot as low along gravity as the lowest (the ground): a lifted foot goes down.
+            let g = gravity.unwrap_or([0.0, 0.0, -1.0]);
+            let depth = |p: &[f32; 3]| p[0] * g[0] + p[1] * g[1] + p[2] * g[2];
+            let ground = feet.iter().map(depth).fold(f32::MIN, f32::max);
+            for p in &mut feet {
+                let d = ground - depth(p);
+                for k in 0..3 {
+                    p[k] += d * g[k];
+                }
+            }
+            feet
+        });
+        // The tilt to hold: level, or rolling the object back to the centre.
+        let mut want = [0.0f32; 2];
+        if let Some(b) = &level.balance {
+            if let Some(c) = input.contact_centroid_in_base {
+                if let Some((last, at)) = self.level.contact {
+                    let dt = (input.now_s - at) as f32;
+                    if dt > 1e-4 {
+                        let a = (dt / (b.velocity_time_constant_s.max(1e-3) + dt)).min(1.0);
+                        for k in 0..2 {
+                            let v = (c[k] - last[k]) / dt;
+                            self.level.contact_vel[k] += a * (v - self.level.contact_vel[k]);
+                        }
+                    }
+                }
+                self.level.contact = Some((c, input.now_s));
+            }
+            if let Some((c, _)) = self.level.contact {
+                let v = self.level.contact_vel;
+                let m = b.max_tilt_rad.abs();
+                // Roll (left side up) moves the object right; pitch (nose down) moves it forward.
+                want = [
+                    (b.kp_rad_per_m * c[1] + b.kd_rad_s_per_m * v[1]).clamp(-m, m),
+                    (-(b.kp_rad_per_m * c[0] + b.kd_rad_s_per_m * v[0])).clamp(-m, m),
+                ];
+            }
+        }
+        if let Some(g) = gravity {
+            let tilt = [
+                (-g[1]).clamp(-1.0, 1.0).asin(),
+                g[0].clamp(-1.0, 1.0).asin(),
+            ];
+            let max = level.max_correction_rad.abs();
+            for k in 0..2 {
+                let c = &mut self.level.correction_rad[k];
+                *c = (*c + level.gain_per_s * dt_s * (tilt[k] - want[k])).clamp(-max, max);
+            }
+        }
+        let u =
+            ((input.now_s - self.started_s) / self.config.interpolation_s).clamp(0.0, 1.0) as f32;
+        let s = u * u * (3.0 - 2.0 * u);
+        let to = kinematics::feet_in_base(&self.config.lie_pose);
+        let [roll, pitch] = self.level.correction_rad;
+        let (sr, cr) = roll.sin_cos();
+        let (sp, cp) = pitch.sin_cos();
+        let feet: [[f32; 3]; 4] = std::array::from_fn(|i| {
+            let p: [f32; 3] = std::array::from_fn(|k| from[i][k] + s * (to[i][k] - from[i][k]));
+            // R_x(roll) R_y(pitch) p: where the feet are for a base turned back by the correction.
+            let (x, y, z) = (cp * p[0] + sp * p[2], p[1], -sp * p[0] + cp * p[2]);
+            [x, cr * y - sr * z, sr * y + cr * z]
+        });
+        kinematics::joints_for_feet(&feet)
+    }
+
     /// One low-level tick.
     pub fn tick(&mut self, input: &TickInput) -> TickOutput {
         let c = self.config.clone();
+        let dt_s = self
+            .last_tick_s
+            .map_or(0.0, |t| (input.now_s - t).clamp(0.0, 0.05) as f32);
+        self.last_tick_s = Some(input.now_s);
         let mut fault = None;
         // State freshness and power protection apply in every mode.
         // A fault that keeps the robot in damping is raised once, when it first moves there.
@@ -343,7 +552,10 @@ impl Supervisor {
                 cmd
             }
             Mode::LieDown => {
-                let (mut t, _) = self.interpolate(&c.lie_pose, input.now_s);
+                let mut t = match &c.lie_down {
+                    LieDown::Joints => self.interpolate(&c.lie_pose, input.now_s).0,
+                    LieDown::Level(level) => self.level_lie_down(level, input, dt_s),
+                };
                 Self::clamp(&mut t);
                 LowCmd::position(&to_wire_order(&t), c.stand_kp, c.stand_kd)
             }

@@ -1,7 +1,11 @@
 //! The deployment state machine: modes, interpolation, and every fault ends in a safe state.
 
 use locotouch_env::default_joint_pos;
-use locotouch_go1::{Button, Fault, MODE_DAMPING, Mode, SafetyConfig, Supervisor, TickInput};
+use locotouch_gait::Leg;
+use locotouch_go1::kinematics;
+use locotouch_go1::{
+    Button, Fault, LevelLieDown, LieDown, MODE_DAMPING, Mode, SafetyConfig, Supervisor, TickInput,
+};
 
 fn at(now_s: f64, q: [f32; 12]) -> TickInput {
     TickInput {
@@ -199,4 +203,146 @@ fn a_lasting_state_loss_is_one_fault_and_the_operator_cannot_stand_up_blind() {
     let mut i = at(3.3, default_joint_pos());
     i.button = Some(Button::Up);
     assert_eq!(sup.tick(&i).mode, Mode::StandUp);
+}
+
+/// The commanded joint targets in the environment's order.
+fn targets(out: &locotouch_go1::TickOutput) -> [f32; 12] {
+    let wire: [f32; 12] = std::array::from_fn(|k| out.cmd.motors[k].q);
+    locotouch_go1::from_wire_order(&wire)
+}
+
+/// A standing supervisor that has just been told to lie down at t = 3 s, from `q`.
+fn lying_down_from(config: SafetyConfig, q: [f32; 12], gravity: [f32; 3]) -> Supervisor {
+    let mut sup = Supervisor::new(config);
+    standing(&mut sup);
+    let mut i = at(3.0, q);
+    i.button = Some(Button::Down);
+    i.projected_gravity_in_base = Some(gravity);
+    assert_eq!(sup.tick(&i).mode, Mode::LieDown);
+    sup
+}
+
+#[test]
+fn the_authors_lie_down_interpolates_each_joint() {
+    let config = SafetyConfig {
+        lie_down: LieDown::Joints,
+        ..SafetyConfig::default()
+    };
+    let lie = config.lie_pose;
+    let stand = default_joint_pos();
+    let mut sup = lying_down_from(config, stand, [0.0, 0.0, -1.0]);
+    let half = targets(&sup.tick(&at(4.0, stand)));
+    for k in 0..12 {
+        assert!(
+            (half[k] - 0.5 * (stand[k] + lie[k])).abs() < 1e-5,
+            "joint {k}"
+        );
+    }
+}
+
+#[test]
+fn the_level_lie_down_ends_in_the_lying_pose_and_puts_a_lifted_foot_down() {
+    let stand = default_joint_pos();
+    // The front-left foot lifted by a bent knee (a trot stopped on its other diagonal).
+    let mut q = stand;
+    q[4] += 0.3;
+    q[5] -= 0.5;
+    let lifted = kinematics::feet_in_base(&q)[Leg::FL.index()][2];
+    let ground = kinematics::feet_in_base(&stand)[Leg::FR.index()][2];
+    assert!(lifted > ground + 0.03, "{lifted} vs {ground}");
+    let mut sup = lying_down_from(SafetyConfig::default(), q, [0.0, 0.0, -1.0]);
+    let first = kinematics::feet_in_base(&targets(&sup.tick(&at(3.002, q))));
+    let fl = first[Leg::FL.index()][2];
+    assert!(
+        (fl - ground).abs() < 2e-3,
+        "lifted foot sent to {fl}, ground {ground}"
+    );
+    // Level throughout: the end is the lying pose.
+    let mut out = None;
+    for k in 1..=1100 {
+        let mut i = at(3.002 + 0.002 * k as f64, q);
+        i.projected_gravity_in_base = Some([0.0, 0.0, -1.0]);
+        out = Some(sup.tick(&i));
+    }
+    let end = targets(&out.expect("ticked"));
+    let lie = SafetyConfig::default().lie_pose;
+    for k in 0..12 {
+        assert!(
+            (end[k] - lie[k]).abs() < 1e-3,
+            "joint {k}: {} vs {}",
+            end[k],
+            lie[k]
+        );
+    }
+}
+
+/// Front feet minus rear feet height (base frame) of the targets after `ticks` of 2 ms.
+fn pitch_of_targets(config: SafetyConfig, gravity: [f32; 3], contact: Option<[f32; 2]>) -> f32 {
+    let stand = default_joint_pos();
+    let mut sup = lying_down_from(config, stand, gravity);
+    let mut out = None;
+    for k in 1..=50 {
+        let mut i = at(3.0 + 0.002 * k as f64, stand);
+        i.projected_gravity_in_base = Some(gravity);
+        i.contact_centroid_in_base = contact;
+        out = Some(sup.tick(&i));
+    }
+    let feet = kinematics::feet_in_base(&targets(&out.expect("ticked")));
+    let z = |l: Leg| feet[l.index()][2];
+    (z(Leg::FR) + z(Leg::FL) - z(Leg::RR) - z(Leg::RL)) / 2.0
+}
+
+#[test]
+fn a_pitched_base_is_levelled_by_the_legs() {
+    let level = pitch_of_targets(SafetyConfig::default(), [0.0, 0.0, -1.0], None);
+    // Nose down by 0.05 rad: gravity leans forward in the base frame; the front legs extend.
+    let nose_down = pitch_of_targets(
+        SafetyConfig::default(),
+        [0.05f32.sin(), 0.0, -0.05f32.cos()],
+        None,
+    );
+    assert!(nose_down < level - 0.005, "{nose_down} vs {level}");
+    // The authors' lie-down does not react.
+    let joints = SafetyConfig {
+        lie_down: LieDown::Joints,
+        ..SafetyConfig::default()
+    };
+    let a = pitch_of_targets(joints.clone(), [0.0, 0.0, -1.0], None);
+    let b = pitch_of_targets(joints, [0.05f32.sin(), 0.0, -0.05f32.cos()], None);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn an_object_forward_of_the_centre_tilts_the_back_nose_up() {
+    let level = pitch_of_targets(SafetyConfig::default(), [0.0, 0.0, -1.0], None);
+    let ahead = pitch_of_targets(SafetyConfig::default(), [0.0, 0.0, -1.0], Some([0.05, 0.0]));
+    let behind = pitch_of_targets(
+        SafetyConfig::default(),
+        [0.0, 0.0, -1.0],
+        Some([-0.05, 0.0]),
+    );
+    // Nose up: the front feet further down than the rear.
+    assert!(ahead < level - 1e-3, "{ahead} vs {level}");
+    assert!(behind > level + 1e-3, "{behind} vs {level}");
+    // Without the balance, the contact is ignored.
+    let no_balance = SafetyConfig {
+        lie_down: LieDown::Level(LevelLieDown {
+            balance: None,
+            ..LevelLieDown::default()
+        }),
+        ..SafetyConfig::default()
+    };
+    let ignored = pitch_of_targets(no_balance, [0.0, 0.0, -1.0], Some([0.05, 0.0]));
+    assert!((ignored - level).abs() < 1e-6);
+}
+
+#[test]
+fn the_supervisor_finds_the_object_on_the_skin() {
+    let sup = Supervisor::new(SafetyConfig::default());
+    let layout = locotouch_tactile::SensorLayout::go1_back();
+    let mut map = locotouch_tactile::TaxelMap::for_layout(&layout);
+    assert_eq!(sup.contact_centroid(&map), None);
+    map.bits_mut()[layout.cols * 16 + 6] = true; // the last row's middle: the rear
+    let c = sup.contact_centroid(&map).expect("contact");
+    assert!((c[0] + 0.1144).abs() < 1e-5 && c[1].abs() < 1e-5, "{c:?}");
 }

@@ -150,6 +150,21 @@ impl TaxelMap {
         Self::zeros(layout.rows, layout.cols)
     }
 
+    /// The centre of the active taxels in the base frame (x, y), m: where a carried object
+    /// rests on the skin. `None` without contact or when the map is not the layout's size.
+    pub fn contact_centroid_in_base(&self, layout: &SensorLayout) -> Option<[f64; 2]> {
+        if self.rows != layout.rows || self.cols != layout.cols {
+            return None;
+        }
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+        for (i, _) in self.bits.iter().enumerate().filter(|(_, b)| **b) {
+            sx += layout.row_center_x_m(i / self.cols);
+            sy += layout.col_center_y_m(i % self.cols);
+            n += 1;
+        }
+        (n > 0).then(|| [sx / n as f64, sy / n as f64])
+    }
+
     /// Builds a map from row-major bits.
     pub fn from_bits(rows: usize, cols: usize, bits: Vec<bool>) -> Result<Self> {
         if bits.len() != rows * cols {
@@ -349,6 +364,21 @@ mod tests {
         assert_eq!(l.index(2, 1).unwrap(), 13);
         assert!(l.index(0, 1).is_err());
         assert!(l.index(18, 1).is_err());
+    }
+
+    #[test]
+    fn the_contact_centroid_is_where_the_active_taxels_are() {
+        let l = SensorLayout::go1_back();
+        let mut m = TaxelMap::for_layout(&l);
+        assert_eq!(m.contact_centroid_in_base(&l), None);
+        // A line across the back on row 3 (x = 0.1144 - 2 pitches), columns 2..=12.
+        for c in 1..12 {
+            m.bits_mut()[2 * l.cols + c] = true;
+        }
+        let [x, y] = m.contact_centroid_in_base(&l).unwrap();
+        assert!((x - (0.1144 - 2.0 * 0.0143)).abs() < 1e-12, "{x}");
+        assert!(y.abs() < 1e-12, "{y}");
+        assert_eq!(TaxelMap::zeros(2, 3).contact_centroid_in_base(&l), None);
     }
 
     #[test]

@@ -1,0 +1,38 @@
+//! The supervisor's leg kinematics agree with the simulated Go1's model file.
+
+use locotouch_env::world::{PhysicsConfig, World};
+use locotouch_gait::Leg;
+use locotouch_go1::kinematics::{feet_in_base, joints_for_feet};
+use proptest::prelude::*;
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+    #[test]
+    fn forward_kinematics_match_the_model_files_feet(
+        hips in prop::array::uniform4(-0.5f32..0.5),
+        thighs in prop::array::uniform4(-0.3f32..1.8),
+        calves in prop::array::uniform4(-2.6f32..-0.9),
+    ) {
+        let mut world = World::go1(PhysicsConfig::default()).expect("the model loads");
+        let mut q = [0.0f32; 12];
+        for leg in 0..4 {
+            q[3 * leg] = hips[leg];
+            q[3 * leg + 1] = thighs[leg];
+            q[3 * leg + 2] = calves[leg];
+        }
+        world.place_robot([0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0], &q, [0.0; 3]).expect("placed");
+        let ours = feet_in_base(&q);
+        for leg in Leg::ALL {
+            let (p_w, _) = world.feet()[leg.index()];
+            let p_b = [p_w[0], p_w[1], p_w[2] - 1.0];
+            for k in 0..3 {
+                prop_assert!((ours[leg.index()][k] - p_b[k]).abs() < 1e-4,
+                    "{leg}: ours {:?}, the world's {p_b:?}", ours[leg.index()]);
+            }
+        }
+        let back = joints_for_feet(&ours);
+        for k in 0..12 {
+            prop_assert!((back[k] - q[k]).abs() < 1e-3, "joint {k}: {} -> {}", q[k], back[k]);
+        }
+    }
+}
