@@ -207,6 +207,7 @@ fn main() -> Result<(), Error> {
             runner.total_steps
         );
     }
+    let first_this_run = runner.history.len();
     let mut left = args.iterations;
     while left > 0 && deadline.is_none_or(|d| Instant::now() < d) {
         let chunk = left.min(args.save_every.max(1));
@@ -230,5 +231,33 @@ fn main() -> Result<(), Error> {
         last.and_then(|l| l.get("curriculum/ang_bins"))
             .unwrap_or(f64::NAN),
     );
+    // The loop's cost per training sample, this run's iterations but its first (warm-up).
+    let logs = &runner.history[first_this_run..];
+    let logs = if logs.len() > 1 { &logs[1..] } else { logs };
+    let mut total = [0.0f64; 5];
+    for l in logs {
+        let steps = runner.algorithm.ppo.config.steps_per_env as f64
+            * runner.algorithm.env.num_envs() as f64;
+        let seconds = steps / l.steps_per_s.max(1e-12);
+        let part = |k: &str| l.get(k).unwrap_or(0.0);
+        total[0] += steps;
+        total[1] += seconds;
+        total[2] += part("time/env_s");
+        total[3] += part("time/inference_s");
+        total[4] += part("time/update_s");
+    }
+    if total[0] > 0.0 {
+        let ms = |s: f64| 1e3 * s / total[0];
+        println!(
+            "ms per training sample ({} threads, {} iterations): {:.4} (environment {:.4}, inference {:.4}, update {:.4}, other {:.4})",
+            args.threads,
+            logs.len(),
+            ms(total[1]),
+            ms(total[2]),
+            ms(total[3]),
+            ms(total[4]),
+            ms(total[1] - total[2] - total[3] - total[4]),
+        );
+    }
     Ok(())
 }

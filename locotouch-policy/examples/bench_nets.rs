@@ -25,6 +25,9 @@ struct Args {
     /// Scale the repetition counts.
     #[arg(long, default_value_t = 1.0)]
     reps: f64,
+    /// Time only the rows whose name starts with this (for a profiler).
+    #[arg(long)]
+    only: Option<String>,
 }
 
 fn median_us(reps: usize, mut f: impl FnMut()) -> f64 {
@@ -48,26 +51,47 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Threads::Count(args.threads).par()
     };
     let reps = |n: f64| (n * args.reps).ceil() as usize;
+    let want = |row: &str| args.only.as_deref().is_none_or(|o| row.starts_with(o));
     let mut rng = ChaCha8Rng::seed_from_u64(0);
+    // The machine's GEMM peak at this thread count: a 2048-cube product, GFLOP/s.
+    let n = 2048;
+    let (a, b): (Vec<f32>, Vec<f32>) = (
+        (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect(),
+        (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect(),
+    );
+    let mut c = vec![0.0f32; n * n];
+    let mut peak_gflops = None;
+    if want("gemm") {
+        let us = median_us(reps(5.0), || {
+            locotouch_policy::gemm(&mut c, n, n, n, &a, false, &b, false, false, par)
+        });
+        let gflops = 2.0 * (n as f64).powi(3) / us / 1e3;
+        println!("gemm_2048_gflops {gflops:.1}");
+        peak_gflops = Some(gflops);
+    }
     let mut teacher = ActorCritic::new(ActorCriticConfig::default())?;
     let obs1: Vec<f32> = (0..348).map(|_| rng.random_range(-1.0..1.0)).collect();
     let mut out1 = vec![0.0f32; 12];
-    let us = median_us(reps(2000.0), || {
-        teacher
-            .act_inference(&obs1, 1, &mut out1, par)
-            .expect("shapes")
-    });
-    println!("teacher_forward_b1 {us:.1}");
+    if want("teacher_forward_b1") {
+        let us = median_us(reps(2000.0), || {
+            teacher
+                .act_inference(&obs1, 1, &mut out1, par)
+                .expect("shapes")
+        });
+        println!("teacher_forward_b1 {us:.1}");
+    }
     let big: Vec<f32> = (0..4096 * 348)
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     let mut out = vec![0.0f32; 4096 * 12];
-    let us = median_us(reps(20.0), || {
-        teacher
-            .act_inference(&big, 4096, &mut out, par)
-            .expect("shapes")
-    });
-    println!("teacher_forward_b4096 {us:.1}");
+    if want("teacher_forward_b4096") {
+        let us = median_us(reps(20.0), || {
+            teacher
+                .act_inference(&big, 4096, &mut out, par)
+                .expect("shapes")
+        });
+        println!("teacher_forward_b4096 {us:.1}");
+    }
 
     // One PPO mini-batch of 4096 samples: actor and critic forward, losses, backward, Adam.
     let cfg = PpoConfig {
@@ -100,10 +124,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     r.dones = vec![false; n];
     r.time_outs = vec![false; n];
     let mut shuffle = ChaCha8Rng::seed_from_u64(1);
-    let us = median_us(reps(10.0), || {
-        ppo.update(&r, &mut shuffle, par).expect("update");
-    });
-    println!("ppo_update_b4096 {us:.1}");
+    if want("ppo") {
+        let us = median_us(reps(10.0), || {
+            ppo.update(&r, &mut shuffle, par).expect("update");
+        });
+        println!("ppo_update_b4096 {us:.1}");
+        // Its multiply-adds: actor and critic forward, and backward (weights, and inputs but the
+        // first layer's).
+        let flops = |dims: &[usize], rows: usize| -> f64 {
+            let macs: usize = dims.windows(2).map(|w| w[0] * w[1]).sum();
+            let first_dx = dims[0] * dims[1];
+            2.0 * rows as f64 * (3 * macs - first_dx) as f64
+        };
+        let ac = ActorCriticConfig::default();
+        let dims = |input: usize, hidden: &[usize], out: usize| {
+            std::iter::once(input)
+                .chain(hidden.iter().copied())
+                .chain(std::iter::once(out))
+                .collect::<Vec<_>>()
+        };
+        let update_flops = flops(&dims(ac.obs_dim, &ac.actor_hidden, ac.actions), n)
+            + flops(&dims(ac.critic_obs_dim, &ac.critic_hidden, 1), n);
+        let gflops = update_flops / us / 1e3;
+        match peak_gflops {
+            Some(peak) => println!(
+                "ppo_update_b4096_gflops {gflops:.1} ({:.0} % of the GEMM peak)",
+                100.0 * gflops / peak
+            ),
+            None => println!("ppo_update_b4096_gflops {gflops:.1}"),
+        }
+    }
 
     // Student: one control step at batch 1, and one training step on 16 sequences of 50 steps.
     let student = Student::new(StudentConfig::default())?;
@@ -113,10 +163,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|_| if rng.random::<f32>() < 0.1 { 1.0 } else { 0.0 })
         .collect();
     let mut act = vec![0.0f32; 12];
-    let us = median_us(reps(1000.0), || {
-        rt.step(&prop, &tac, &mut act).expect("shapes")
-    });
-    println!("student_step_b1 {us:.1}");
+    if want("student_step_b1") {
+        let us = median_us(reps(1000.0), || {
+            rt.step(&prop, &tac, &mut act).expect("shapes")
+        });
+        println!("student_step_b1 {us:.1}");
+    }
     // Random proprioception, 10 % of the taxels on, random labels, every step valid.
     let sequences = |rng: &mut ChaCha8Rng, rows: usize| {
         let props: Vec<f32> = (0..rows * 270)
@@ -144,16 +196,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         s.backward(&mut cache, &g, par).expect("shapes");
         opt.step(&mut s);
     };
-    let us = median_us(reps(3.0), || {
-        train_step(&props, &tacs, &labels, &mask, t, b)
-    });
-    println!("student_train_t50_b16 {us:.1}");
+    if want("student_train_t50_b16") {
+        let us = median_us(reps(3.0), || {
+            train_step(&props, &tacs, &labels, &mask, t, b)
+        });
+        println!("student_train_t50_b16 {us:.1}");
+    }
     // The distillation's batch: 8 whole 10 s episodes (500 steps), per training step.
     let (t, b) = (500, 8);
     let (props, tacs, labels, mask) = sequences(&mut rng, t * b);
-    let us = median_us(reps(1.0), || {
-        train_step(&props, &tacs, &labels, &mask, t, b)
-    });
-    println!("student_train_t500_b8_per_step {:.1}", us / (t * b) as f64);
+    if want("student_train_t500_b8_per_step") {
+        let us = median_us(reps(1.0), || {
+            train_step(&props, &tacs, &labels, &mask, t, b)
+        });
+        println!("student_train_t500_b8_per_step {:.1}", us / (t * b) as f64);
+    }
     Ok(())
 }

@@ -1,21 +1,57 @@
 #!/usr/bin/env bash
 # Runs examples/bench_nets.rs and scripts/peer_bench.py side by side on the same cores, for 1
-# and 2 threads, and prints each row with both times and the ratio (peer / ours: > 1 means we
-# are faster). Needs: pip install numpy onnx onnxruntime jax.
+# and 2 threads, ROUNDS times interleaved (default 3: this machine is shared and noisy), and
+# prints each row with the median of both times and the median of the per-round ratios
+# (peer / ours: > 1 means we are faster). BEFORE=path/to/an/older/bench_nets adds its median
+# as a column (before and after a change, in the same rounds). Needs: pip install numpy onnx
+# onnxruntime jax.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+rounds="${ROUNDS:-3}"
 cargo build --release -q -p locotouch-policy --example bench_nets
 bin="$(cargo metadata --format-version 1 --no-deps | python3 -c 'import json,sys; print(json.load(sys.stdin)["target_directory"])')/release/examples/bench_nets"
-for threads in 1 2; do
-  cores=$([ "$threads" = 1 ] && echo 0 || echo 0,1)
-  ours=$(taskset -c "$cores" "$bin" --threads "$threads")
-  peer=$(taskset -c "$cores" python3 scripts/peer_bench.py --threads "$threads" 2>/dev/null)
-  echo "threads $threads"
-  printf '  %-24s %12s %12s %8s\n' row ours_us peer_us ratio
-  while read -r name us; do
-    p=$(echo "$peer" | awk -v n="$name" '$1 == n {print $2}')
-    if [ -n "$p" ]; then
-      printf '  %-24s %12.1f %12.1f %8.2f\n' "$name" "$us" "$p" "$(echo "$p / $us" | bc -l)"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+for round in $(seq "$rounds"); do
+  for threads in 1 2; do
+    cores=$([ "$threads" = 1 ] && echo 0 || echo 0,1)
+    taskset -c "$cores" "$bin" --threads "$threads" > "$tmp/ours_${threads}_$round"
+    if [ -n "${BEFORE:-}" ]; then
+      taskset -c "$cores" "$BEFORE" --threads "$threads" > "$tmp/before_${threads}_$round"
     fi
-  done <<< "$ours"
+    taskset -c "$cores" python3 scripts/peer_bench.py --threads "$threads" 2>/dev/null > "$tmp/peer_${threads}_$round"
+  done
 done
+python3 - "$tmp" "$rounds" <<'EOF'
+import statistics, sys
+tmp, rounds = sys.argv[1], int(sys.argv[2])
+def rows(path):
+    out = {}
+    for line in open(path):
+        parts = line.split()
+        if len(parts) >= 2:
+            try:
+                out[parts[0]] = float(parts[1])
+            except ValueError:
+                pass
+    return out
+for threads in (1, 2):
+    ours = [rows(f"{tmp}/ours_{threads}_{r}") for r in range(1, rounds + 1)]
+    try:
+        before = [rows(f"{tmp}/before_{threads}_{r}") for r in range(1, rounds + 1)]
+    except FileNotFoundError:
+        before = None
+    peer = [rows(f"{tmp}/peer_{threads}_{r}") for r in range(1, rounds + 1)]
+    print(f"threads {threads} ({rounds} rounds)")
+    print(f"  {'row':<32} {'before':>12} {'ours':>12} {'peer':>12} {'ratio':>8}")
+    for name in ours[0]:
+        o = [r[name] for r in ours if name in r]
+        b = [r[name] for r in before if name in r] if before else []
+        bs = f"{statistics.median(b):>12.1f}" if b else f"{'':>12}"
+        if name in peer[0]:
+            p = [r[name] for r in peer if name in r]
+            ratio = statistics.median(pr[name] / orow[name] for orow, pr in zip(ours, peer))
+            print(f"  {name:<32} {bs} {statistics.median(o):>12.1f} {statistics.median(p):>12.1f} {ratio:>8.2f}")
+        else:
+            print(f"  {name:<32} {bs} {statistics.median(o):>12.1f}")
+EOF

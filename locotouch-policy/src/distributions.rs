@@ -36,6 +36,8 @@ impl GaussianHead {
     pub fn log_prob(&self, mean: &[f32], actions: &[f32], out: &mut [f32]) {
         let d = self.actions();
         let ls = &self.log_std.value;
+        // Per action dimension, once (the standard deviation is shared by every row).
+        let inv_std: Vec<f32> = ls.iter().map(|l| (-l).exp()).collect();
         for ((o, m), a) in out
             .iter_mut()
             .zip(mean.chunks_exact(d))
@@ -43,7 +45,7 @@ impl GaussianHead {
         {
             let mut s = 0.0;
             for j in 0..d {
-                let z = (a[j] - m[j]) * (-ls[j]).exp();
+                let z = (a[j] - m[j]) * inv_std[j];
                 s += -0.5 * z * z - ls[j] - HALF_LOG_2PI;
             }
             *o = s;
@@ -131,9 +133,12 @@ pub fn kl_divergence(
     let d = log_std_old.len();
     let rows = mean_old.len() / d.max(1);
     let mut total = 0.0f64;
+    // The variances, once per action dimension (shared by every row).
+    let var = |ls: &[f32]| -> Vec<f32> { ls.iter().map(|l| (2.0 * l).exp()).collect() };
+    let (var_old, var_new) = (var(log_std_old), var(log_std_new));
     for (mo, mn) in mean_old.chunks_exact(d).zip(mean_new.chunks_exact(d)) {
         for j in 0..d {
-            let (so2, sn2) = ((2.0 * log_std_old[j]).exp(), (2.0 * log_std_new[j]).exp());
+            let (so2, sn2) = (var_old[j], var_new[j]);
             let diff = mo[j] - mn[j];
             total += f64::from(
                 log_std_new[j] - log_std_old[j] + (so2 + diff * diff) / (2.0 * sn2) - 0.5,

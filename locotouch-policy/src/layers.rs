@@ -235,37 +235,80 @@ impl Linear {
         par: Par,
     ) {
         let (i, o) = (self.inputs(), self.outputs());
-        gemm(
-            &mut self.weight.grad,
-            o,
-            i,
-            batch,
-            dy,
-            true,
-            x,
-            false,
-            true,
-            par,
-        );
-        for row in dy.chunks_exact(o) {
-            for (g, &d) in self.bias.grad.iter_mut().zip(row) {
-                *g += d;
-            }
+        let grads = LinearGrads {
+            weight: &mut self.weight.grad,
+            bias: &mut self.bias.grad,
+            accumulate: true,
+        };
+        linear_backward(&self.weight.value, i, o, x, dy, batch, grads, dx, par);
+    }
+
+    /// Like [`Linear::backward`] for a block of rows, the parameter gradients written (not
+    /// accumulated) into `dw` (`[out, in]`) and `db` (`[out]`).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn backward_rows_into(
+        &self,
+        x: &[f32],
+        dy: &[f32],
+        rows: usize,
+        dw: &mut [f32],
+        db: &mut [f32],
+        dx: Option<&mut [f32]>,
+        par: Par,
+    ) {
+        let (i, o) = (self.inputs(), self.outputs());
+        let grads = LinearGrads {
+            weight: dw,
+            bias: db,
+            accumulate: false,
+        };
+        linear_backward(&self.weight.value, i, o, x, dy, rows, grads, dx, par);
+    }
+}
+
+/// Where a linear layer's parameter gradients go.
+struct LinearGrads<'a> {
+    weight: &'a mut [f32],
+    bias: &'a mut [f32],
+    /// Add to them (`true`) or overwrite them.
+    accumulate: bool,
+}
+
+/// `dW (+)= dy^T x`, `db (+)= sum dy`, and `dx = dy W` when given, for `weight` `[o, i]`.
+#[allow(clippy::too_many_arguments)]
+fn linear_backward(
+    weight: &[f32],
+    i: usize,
+    o: usize,
+    x: &[f32],
+    dy: &[f32],
+    batch: usize,
+    grads: LinearGrads<'_>,
+    dx: Option<&mut [f32]>,
+    par: Par,
+) {
+    gemm(
+        grads.weight,
+        o,
+        i,
+        batch,
+        dy,
+        true,
+        x,
+        false,
+        grads.accumulate,
+        par,
+    );
+    if !grads.accumulate {
+        grads.bias.fill(0.0);
+    }
+    for row in dy.chunks_exact(o) {
+        for (g, &d) in grads.bias.iter_mut().zip(row) {
+            *g += d;
         }
-        if let Some(dx) = dx {
-            gemm(
-                dx,
-                batch,
-                i,
-                o,
-                dy,
-                false,
-                &self.weight.value,
-                false,
-                false,
-                par,
-            );
-        }
+    }
+    if let Some(dx) = dx {
+        gemm(dx, batch, i, o, dy, false, weight, false, false, par);
     }
 }
 

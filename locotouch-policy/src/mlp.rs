@@ -4,7 +4,7 @@ use rand::Rng;
 
 use crate::layers::{Activation, Linear};
 use crate::param::{Module, Param};
-use crate::tensor::{Par, ensure_len};
+use crate::tensor::{Par, ensure_len, row_chunks};
 
 /// A stack of [`Linear`] layers with an activation after every hidden layer.
 ///
@@ -30,7 +30,26 @@ pub struct MlpCache {
     outs: Vec<Vec<f32>>,
     grad_a: Vec<f32>,
     grad_b: Vec<f32>,
+    /// Per block of rows in a split backward pass: its scratch and parameter gradients.
+    blocks: Vec<BackwardBlock>,
 }
+
+/// One block of rows of a split forward pass: its row count, its input rows, and its rows of
+/// every layer's output.
+type RowBlock<'a> = (usize, &'a [f32], Vec<&'a mut [f32]>);
+
+/// One block of rows of a split backward pass.
+#[derive(Debug, Clone, Default)]
+struct BackwardBlock {
+    dz: Vec<f32>,
+    da: Vec<f32>,
+    /// Per layer: weight and bias gradients of this block's rows.
+    grads: Vec<(Vec<f32>, Vec<f32>)>,
+}
+
+/// Rows per block of a split backward pass. Fixed, so that the blocks (and the order their
+/// gradients are summed in) depend on the batch alone: the same bits on any thread count.
+pub(crate) const BACKWARD_BLOCK_ROWS: usize = 1024;
 
 impl MlpCache {
     /// The output of the last forward pass, `[batch, out]`.
@@ -110,17 +129,54 @@ impl Mlp {
     ) -> &'c [f32] {
         cache.batch = batch;
         cache.outs.resize_with(self.layers.len(), Vec::new);
+        for (out, layer) in cache.outs.iter_mut().zip(&self.layers) {
+            ensure_len(out, batch * layer.outputs());
+        }
+        let MlpCache { input, outs, .. } = cache;
+        let x: &[f32] = x.unwrap_or(input);
+        let chunks = row_chunks(batch, par);
+        if chunks <= 1 {
+            self.forward_rows(x, batch, outs, par);
+        } else {
+            // Rows are independent: each thread runs its block of rows through every layer
+            // (products and activations), with the same arithmetic as one thread.
+            let rows = batch.div_ceil(chunks);
+            let mut blocks: Vec<RowBlock<'_>> = Vec::with_capacity(chunks);
+            let mut rests: Vec<&mut [f32]> = outs.iter_mut().map(Vec::as_mut_slice).collect();
+            let inputs = self.inputs();
+            for c in 0..chunks {
+                let (r0, r1) = (c * rows, ((c + 1) * rows).min(batch));
+                let mut views = Vec::with_capacity(rests.len());
+                for (rest, layer) in rests.iter_mut().zip(&self.layers) {
+                    let (head, tail) =
+                        std::mem::take(rest).split_at_mut((r1 - r0) * layer.outputs());
+                    views.push(head);
+                    *rest = tail;
+                }
+                blocks.push((r1 - r0, &x[r0 * inputs..r1 * inputs], views));
+            }
+            use rayon::prelude::*;
+            blocks.par_iter_mut().for_each(|(rows, x, views)| {
+                self.forward_rows(x, *rows, views, Par::Seq);
+            });
+        }
+        cache.output()
+    }
+
+    /// Runs `rows` rows of `x` through every layer into `outs` (one buffer per layer).
+    fn forward_rows<O: AsMut<[f32]> + AsRef<[f32]>>(
+        &self,
+        x: &[f32],
+        rows: usize,
+        outs: &mut [O],
+        par: Par,
+    ) {
         let n = self.layers.len();
         for (k, layer) in self.layers.iter().enumerate() {
-            let (done, rest) = cache.outs.split_at_mut(k);
-            let out = &mut rest[0];
-            ensure_len(out, batch * layer.outputs());
-            let input = match (k, x) {
-                (0, Some(x)) => x,
-                (0, None) => &cache.input,
-                _ => &done[k - 1],
-            };
-            layer.forward(input, batch, out, par);
+            let (done, rest) = outs.split_at_mut(k);
+            let out = rest[0].as_mut();
+            let input: &[f32] = if k == 0 { x } else { done[k - 1].as_ref() };
+            layer.forward(input, rows, out, par);
             let act = if k + 1 == n {
                 self.output_activation
             } else {
@@ -128,12 +184,19 @@ impl Mlp {
             };
             act.forward_inplace(out);
         }
-        cache.output()
     }
 
     /// Backward from `dy` (gradient of the output) through the last forward pass in `cache`;
     /// accumulates parameter gradients and writes `dx` when given.
+    ///
+    /// Batches of at least two [`BACKWARD_BLOCK_ROWS`] blocks are split into blocks of rows, each
+    /// taken through every layer on one thread (products, activations and its own parameter
+    /// gradients), the gradients then summed block by block in order.
     pub fn backward(&mut self, cache: &mut MlpCache, dy: &[f32], dx: Option<&mut [f32]>, par: Par) {
+        if cache.batch >= 2 * BACKWARD_BLOCK_ROWS {
+            self.backward_blocks(cache, dy, dx, par);
+            return;
+        }
         let batch = cache.batch;
         let n = self.layers.len();
         let mut dz = std::mem::take(&mut cache.grad_a);
@@ -161,6 +224,111 @@ impl Mlp {
         }
         cache.grad_a = dz;
         cache.grad_b = da;
+    }
+
+    fn backward_blocks(
+        &mut self,
+        cache: &mut MlpCache,
+        dy: &[f32],
+        dx: Option<&mut [f32]>,
+        par: Par,
+    ) {
+        let batch = cache.batch;
+        let n = self.layers.len();
+        let count = batch.div_ceil(BACKWARD_BLOCK_ROWS);
+        let MlpCache {
+            input,
+            outs,
+            blocks,
+            ..
+        } = cache;
+        blocks.resize_with(count, BackwardBlock::default);
+        let inputs = self.inputs();
+        let mut dx_blocks: Vec<Option<&mut [f32]>> = match dx {
+            Some(dx) => dx
+                .chunks_mut(BACKWARD_BLOCK_ROWS * inputs)
+                .map(Some)
+                .collect(),
+            None => (0..count).map(|_| None).collect(),
+        };
+        let this = &*self;
+        let run = |c: usize, block: &mut BackwardBlock, dx: &mut Option<&mut [f32]>| {
+            let r0 = c * BACKWARD_BLOCK_ROWS;
+            let rows = BACKWARD_BLOCK_ROWS.min(batch - r0);
+            let span = |w: usize| r0 * w..(r0 + rows) * w;
+            block.grads.resize_with(n, Default::default);
+            let out_w = this.outputs();
+            ensure_len(&mut block.dz, rows * out_w);
+            this.output_activation.backward_from_output(
+                &outs[n - 1][span(out_w)],
+                &dy[span(out_w)],
+                &mut block.dz[..rows * out_w],
+            );
+            for k in (0..n).rev() {
+                let layer = &this.layers[k];
+                let (i, o) = (layer.inputs(), layer.outputs());
+                let x = if k == 0 {
+                    &input[span(i)]
+                } else {
+                    &outs[k - 1][span(i)]
+                };
+                let (dw, db) = &mut block.grads[k];
+                ensure_len(dw, o * i);
+                ensure_len(db, o);
+                if k == 0 {
+                    let dx = dx.as_deref_mut();
+                    layer.backward_rows_into(x, &block.dz[..rows * o], rows, dw, db, dx, Par::Seq);
+                } else {
+                    ensure_len(&mut block.da, rows * i);
+                    let da = &mut block.da[..rows * i];
+                    layer.backward_rows_into(
+                        x,
+                        &block.dz[..rows * o],
+                        rows,
+                        dw,
+                        db,
+                        Some(da),
+                        Par::Seq,
+                    );
+                    ensure_len(&mut block.dz, rows * i);
+                    this.activation.backward_from_output(
+                        &outs[k - 1][span(i)],
+                        &block.da[..rows * i],
+                        &mut block.dz[..rows * i],
+                    );
+                }
+            }
+        };
+        if par.degree() > 1 {
+            use rayon::prelude::*;
+            blocks
+                .par_iter_mut()
+                .zip(dx_blocks.par_iter_mut())
+                .enumerate()
+                .for_each(|(c, (block, dx))| run(c, block, dx));
+        } else {
+            for (c, (block, dx)) in blocks.iter_mut().zip(dx_blocks.iter_mut()).enumerate() {
+                run(c, block, dx);
+            }
+        }
+        // The blocks' gradients, summed in block order.
+        for (k, layer) in self.layers.iter_mut().enumerate() {
+            for block in blocks.iter() {
+                let (dw, db) = &block.grads[k];
+                layer
+                    .weight
+                    .grad
+                    .iter_mut()
+                    .zip(dw)
+                    .for_each(|(g, d)| *g += d);
+                layer
+                    .bias
+                    .grad
+                    .iter_mut()
+                    .zip(db)
+                    .for_each(|(g, d)| *g += d);
+            }
+        }
     }
 }
 

@@ -428,6 +428,9 @@ pub struct PpoTrainer<E: VecEnv> {
     completed: VecDeque<(f64, usize)>,
     window: usize,
     started: bool,
+    /// Seconds of the last collection in the environments' steps and in the networks.
+    env_s: f64,
+    inference_s: f64,
 }
 
 /// The runner for PPO.
@@ -472,6 +475,8 @@ impl<E: VecEnv> PpoTrainer<E> {
             completed: VecDeque::new(),
             window: window.max(1),
             started: false,
+            env_s: 0.0,
+            inference_s: 0.0,
         })
     }
 
@@ -501,7 +506,9 @@ impl<E: VecEnv> PpoTrainer<E> {
         r.time_outs.resize(steps * n, false);
         r.log_std = self.ppo.policy.head.log_std.value.clone();
         let mut actions = vec![0.0f32; n * ad];
+        let (mut env_s, mut inference_s) = (0.0, 0.0);
         for t in 0..steps {
+            let t0 = Instant::now();
             let (obs_t, cobs_t) = (
                 &mut r.obs[t * n * od..(t + 1) * n * od],
                 &mut r.critic_obs[t * n * cd..(t + 1) * n * cd],
@@ -519,7 +526,10 @@ impl<E: VecEnv> PpoTrainer<E> {
                 .policy
                 .evaluate(cobs_t, n, &mut r.values[t * n..(t + 1) * n], par)?;
             r.actions[t * n * ad..(t + 1) * n * ad].copy_from_slice(&actions);
+            let t1 = Instant::now();
             self.env.step(&actions, &mut self.buffers)?;
+            inference_s += (t1 - t0).as_secs_f64();
+            env_s += t1.elapsed().as_secs_f64();
             for e in 0..n {
                 let i = t * n + e;
                 let reward = self.buffers.rewards[e];
@@ -543,9 +553,12 @@ impl<E: VecEnv> PpoTrainer<E> {
             }
         }
         let mut last_values = vec![0.0f32; n];
+        let t0 = Instant::now();
         self.ppo
             .policy
             .evaluate(&self.buffers.critic_obs, n, &mut last_values, par)?;
+        inference_s += t0.elapsed().as_secs_f64();
+        (self.env_s, self.inference_s) = (env_s, inference_s);
         let mut rollout = std::mem::take(&mut self.rollout);
         self.ppo.compute_returns(&mut rollout, &last_values);
         self.rollout = rollout;
@@ -565,7 +578,9 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         self.collect(&mut rng, par)?;
+        let t0 = Instant::now();
         let u = self.ppo.update(&self.rollout, &mut rng, par)?;
+        let update_s = t0.elapsed().as_secs_f64();
         let (ret, len) = if self.completed.is_empty() {
             (f64::NAN, f64::NAN)
         } else {
@@ -584,6 +599,10 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
             ("kl".to_string(), f64::from(u.kl)),
             ("learning_rate".to_string(), f64::from(u.learning_rate)),
             ("grad_norm".to_string(), f64::from(u.grad_norm)),
+            // Where the iteration's time went (the rest: returns, bookkeeping, logging).
+            ("time/env_s".to_string(), self.env_s),
+            ("time/inference_s".to_string(), self.inference_s),
+            ("time/update_s".to_string(), update_s),
         ];
         let mut terms = Vec::new();
         self.env.drain_reward_terms(&mut terms);

@@ -75,6 +75,18 @@ fn c_fill_zero(mut m: MatMut<'_, f32>) {
     m.fill(0.0);
 }
 
+/// How many blocks of rows a batch is split into for `par`: one per thread, each of at least
+/// [`MIN_ROWS_PER_THREAD`] rows (one block: run on the calling thread, the products left to
+/// `par`). Row blocks give every thread whole rows through a whole network (products and
+/// activations), which the GEMM's own threading does not; results are the same whatever the
+/// split, since rows do not interact.
+pub(crate) fn row_chunks(batch: usize, par: Par) -> usize {
+    par.degree().min(batch / MIN_ROWS_PER_THREAD).max(1)
+}
+
+/// Fewest rows a thread gets in a row-split forward pass.
+pub(crate) const MIN_ROWS_PER_THREAD: usize = 256;
+
 /// Resizes `v` to `len` (growing only when needed; contents unspecified).
 #[inline]
 pub(crate) fn ensure_len(v: &mut Vec<f32>, len: usize) {

@@ -368,3 +368,66 @@ fn the_whole_student_backward_matches_finite_differences() {
         );
     }
 }
+
+#[test]
+fn a_large_batch_backward_split_in_row_blocks_matches_the_whole_and_any_thread_count() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mlp = Mlp::new(
+        "m",
+        &[20, 16, 8, 3],
+        Activation::Elu,
+        Activation::Identity,
+        &mut rng,
+    );
+    // 2500 rows: split into blocks (1024, 1024, 452); each reference part of 625 rows is not.
+    let b = 2500;
+    let x = rand_vec(b * 20, &mut rng);
+    let w = rand_vec(b * 3, &mut rng);
+    let grads = |m: &Mlp| {
+        let mut g = Vec::new();
+        m.visit(&mut |p| g.extend_from_slice(&p.grad));
+        g
+    };
+    let split = |par: Par| {
+        let mut m = mlp.clone();
+        let mut cache = MlpCache::default();
+        m.forward(&x, b, &mut cache, par);
+        let mut dx = vec![0.0; b * 20];
+        m.backward(&mut cache, &w, Some(&mut dx), par);
+        (grads(&m), dx)
+    };
+    let (g1, dx1) = split(Par::Seq);
+    let (g2, dx2) = split(Par::rayon(2));
+    assert_eq!(
+        g1, g2,
+        "parameter gradients differ between one and two threads"
+    );
+    assert_eq!(
+        dx1, dx2,
+        "input gradients differ between one and two threads"
+    );
+    // The same sums over four smaller batches, each backward on its own.
+    let mut m = mlp.clone();
+    let mut dx_ref = vec![0.0; b * 20];
+    for part in 0..4 {
+        let (r0, r1) = (part * 625, (part + 1) * 625);
+        let mut cache = MlpCache::default();
+        m.forward(&x[r0 * 20..r1 * 20], 625, &mut cache, Par::Seq);
+        m.backward(
+            &mut cache,
+            &w[r0 * 3..r1 * 3],
+            Some(&mut dx_ref[r0 * 20..r1 * 20]),
+            Par::Seq,
+        );
+    }
+    for (k, (a, r)) in g1.iter().zip(grads(&m)).enumerate() {
+        assert!(
+            (a - r).abs() <= 1e-4 * r.abs().max(1.0),
+            "gradient {k}: {a} vs {r}"
+        );
+    }
+    assert_eq!(
+        dx1, dx_ref,
+        "rows do not interact: the input gradients are the same bits"
+    );
+}

@@ -308,16 +308,19 @@ fn the_single_sample_student_carries_its_memory_and_resets() {
 #[test]
 fn results_are_bit_identical_whatever_the_thread_count() {
     let mut net = ActorCritic::new(ActorCriticConfig::default()).unwrap();
-    let obs: Vec<f32> = (0..512 * 348)
-        .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
-        .collect();
-    let mut one = vec![0.0f32; 512 * 12];
-    let mut two = vec![0.0f32; 512 * 12];
-    net.act_inference(&obs, 512, &mut one, Threads::Single.par())
-        .unwrap();
-    net.act_inference(&obs, 512, &mut two, Threads::Count(2).par())
-        .unwrap();
-    assert_eq!(one, two);
+    // Batches split into row blocks per thread (odd sizes too) and one too small to split.
+    for batch in [300, 512, 1001, 4096] {
+        let obs: Vec<f32> = (0..batch * 348)
+            .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
+            .collect();
+        let mut one = vec![0.0f32; batch * 12];
+        let mut two = vec![0.0f32; batch * 12];
+        net.act_inference(&obs, batch, &mut one, Threads::Single.par())
+            .unwrap();
+        net.act_inference(&obs, batch, &mut two, Threads::Count(2).par())
+            .unwrap();
+        assert_eq!(one, two, "batch {batch}");
+    }
     // A training run: same seed, one or two threads, same weights.
     let run = |threads| {
         let (policy, ppo) = pendulum_setup(11);
