@@ -80,13 +80,7 @@ impl Default for DistillEnvConfig {
 /// 10 s episodes, and the sensor latency the paper measured on the real skin (20-40 ms on top
 /// of the 40 Hz hold). The curriculum's end state is applied by [`DistillBatch::new`].
 pub fn student_env(teacher: &EnvConfig) -> EnvConfig {
-    let mut env = teacher.clone();
-    env.observations.object_state = true;
-    env.observations.tactile = true;
-    env.episode_length_s = 10.0;
-    env.signal_chain.latency_min_s = 0.02;
-    env.signal_chain.latency_max_s = 0.04;
-    env
+    EnvConfig::student_of(teacher)
 }
 
 fn model_err(e: impl std::fmt::Display) -> PolicyError {

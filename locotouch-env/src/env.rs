@@ -372,6 +372,20 @@ impl EnvConfig {
         }
     }
 
+    /// The authors' distillation environment around the teacher's training environment
+    /// `teacher`: the same task, randomisation and observation noise, the tactile pipeline on
+    /// (the teacher that labels still reads the object state), 10 s episodes, and the sensor
+    /// latency the paper measured on the real skin (20-40 ms on top of the 40 Hz hold).
+    pub fn student_of(teacher: &EnvConfig) -> Self {
+        let mut env = teacher.clone();
+        env.observations.object_state = true;
+        env.observations.tactile = true;
+        env.episode_length_s = 10.0;
+        env.signal_chain.latency_min_s = 0.02;
+        env.signal_chain.latency_max_s = 0.04;
+        env
+    }
+
     /// The paper's "teacher without object state" ablation: the teacher's environment whose
     /// actor sees proprioception only (the critic still sees the object).
     pub fn teacher_without_object_state() -> Self {
