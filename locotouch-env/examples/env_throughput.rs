@@ -20,7 +20,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let num = |i: usize, default: usize| -> Result<usize, String> {
         args.get(i).map_or(Ok(default), |a| {
-            a.parse().map_err(|_| format!("argument {}: {a:?} is not a count", i + 1))
+            a.parse()
+                .map_err(|_| format!("argument {}: {a:?} is not a count", i + 1))
         })
     };
     let (n, steps, threads) = (num(0, 256)?, num(1, 100)?, num(2, 2)?);

@@ -189,7 +189,7 @@ impl Mlp {
     /// Backward from `dy` (gradient of the output) through the last forward pass in `cache`;
     /// accumulates parameter gradients and writes `dx` when given.
     ///
-    /// Batches of at least two [`BACKWARD_BLOCK_ROWS`] blocks are split into blocks of rows, each
+    /// Batches of at least two blocks of 1,024 rows are split into such blocks, each
     /// taken through every layer on one thread (products, activations and its own parameter
     /// gradients), the gradients then summed block by block in order.
     pub fn backward(&mut self, cache: &mut MlpCache, dy: &[f32], dx: Option<&mut [f32]>, par: Par) {
