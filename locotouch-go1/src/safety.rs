@@ -172,8 +172,9 @@ impl Default for LieDown {
 /// profile (still at both ends), every foot target turned by a roll and pitch correction that
 /// integrates the IMU's tilt error (`TickInput::projected_gravity_in_base`). The tilt it drives
 /// to is zero, or, with [`ObjectBalance`], the tilt that rolls the object on the back toward the
-/// skin's centre (a cylinder on a level back keeps whatever speed it had: nothing else stops it).
-/// Without an IMU reading the motion is uncorrected.
+/// skin's centre (a cylinder on a level back keeps whatever speed it had: nothing else stops it);
+/// after 0.25 s without contact it goes back to level. Without an IMU reading the motion is
+/// uncorrected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LevelLieDown {
@@ -229,6 +230,9 @@ impl Default for ObjectBalance {
         }
     }
 }
+
+/// After this long without a contact centroid the level lie-down forgets the object, s.
+const CONTACT_STALE_S: f64 = 0.25;
 
 /// The level lie-down's memory.
 #[derive(Debug, Clone, Copy, Default)]
@@ -401,6 +405,16 @@ impl Supervisor {
                     }
                 }
                 self.level.contact = Some((c, input.now_s));
+            }
+            // No contact for a quarter of a second (ten of the skin's maps): the object is gone
+            // (or lifted off by hand): keep the back level rather than chase where it was.
+            if self
+                .level
+                .contact
+                .is_some_and(|(_, at)| input.now_s - at > CONTACT_STALE_S)
+            {
+                self.level.contact = None;
+                self.level.contact_vel = [0.0; 2];
             }
             if let Some((c, _)) = self.level.contact {
                 let v = self.level.contact_vel;

@@ -346,3 +346,34 @@ fn the_supervisor_finds_the_object_on_the_skin() {
     let c = sup.contact_centroid(&map).expect("contact");
     assert!((c[0] + 0.1144).abs() < 1e-5 && c[1].abs() < 1e-5, "{c:?}");
 }
+
+#[test]
+fn the_balance_forgets_an_object_that_left_the_skin() {
+    let stand = default_joint_pos();
+    let level = [0.0, 0.0, -1.0];
+    let mut sup = lying_down_from(SafetyConfig::default(), stand, level);
+    let mut at_tick = Vec::new();
+    for k in 1..=400 {
+        let mut i = at(3.0 + 0.002 * k as f64, stand);
+        i.projected_gravity_in_base = Some(level);
+        // The object seen ahead of the centre for 0.1 s, then no contact.
+        i.contact_centroid_in_base = (k <= 50).then_some([0.05, 0.0]);
+        at_tick.push(targets(&sup.tick(&i)));
+    }
+    // While remembered (up to 0.25 s after the last map) the correction keeps growing; once
+    // forgotten it holds (the measured tilt is level here), moved only by the lie-down itself.
+    let pitch = |q: &[f32; 12]| {
+        let f = kinematics::feet_in_base(q);
+        (f[0][2] + f[1][2] - f[2][2] - f[3][2]) / 2.0
+    };
+    let (a, b) = (pitch(&at_tick[100]), pitch(&at_tick[150]));
+    assert!(
+        b < a - 1e-4,
+        "still tilting nose up while remembered: {a} -> {b}"
+    );
+    let (c, d) = (pitch(&at_tick[320]), pitch(&at_tick[399]));
+    assert!(
+        (c - d).abs() < 1e-4,
+        "forgotten: no more tilting, {c} -> {d}"
+    );
+}
