@@ -246,6 +246,17 @@ fn main() -> Result<(), Error> {
         total[3] += part("time/inference_s");
         total[4] += part("time/update_s");
     }
+    // What one stored training sample costs: the rollout's buffers over its samples.
+    let rollout = runner.algorithm.rollout();
+    let samples = rollout.steps * rollout.envs;
+    if samples > 0 {
+        println!(
+            "memory: {:.0} bytes per stored sample ({} samples in {:.1} MB)",
+            rollout.bytes() as f64 / samples as f64,
+            samples,
+            rollout.bytes() as f64 / 1e6
+        );
+    }
     if total[0] > 0.0 {
         let ms = |s: f64| 1e3 * s / total[0];
         println!(

@@ -46,6 +46,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .num_threads(threads)
         .build()?;
     pool.install(|| -> Result<(), locotouch_env::EnvError> {
+        let before = resident_bytes();
         let mut batch = BatchEnv::new(config, n, 0)?;
         let mut out = batch.new_step();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
@@ -53,6 +54,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|_| if random { rng.random_range(-0.5..0.5) } else { 0.0 })
             .collect();
         batch.step(&actions, &mut out)?; // warm-up
+        // The worlds' memory once they have stepped (contact pairs and solver buffers exist).
+        if let (Some(a), Some(b)) = (before, resident_bytes()) {
+            println!(
+                "memory: {:.0} kB resident per world ({n} worlds, after one step)",
+                b.saturating_sub(a) as f64 / n as f64 / 1e3
+            );
+        }
         let t0 = Instant::now();
         let mut resets = 0usize;
         for _ in 0..steps {
@@ -74,4 +82,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok(())
     })?;
     Ok(())
+}
+
+/// This process's resident memory, bytes (Linux's `/proc/self/statm`; `None` elsewhere).
+fn resident_bytes() -> Option<u64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096)
 }

@@ -303,6 +303,28 @@ pub struct Rollout {
     pub returns: Vec<f32>,
 }
 
+impl Rollout {
+    /// Bytes its buffers hold (each vector's length times its element's size).
+    pub fn bytes(&self) -> usize {
+        let floats = [
+            &self.obs,
+            &self.critic_obs,
+            &self.actions,
+            &self.rewards,
+            &self.values,
+            &self.log_probs,
+            &self.means,
+            &self.log_std,
+            &self.advantages,
+            &self.returns,
+        ]
+        .iter()
+        .map(|v| v.len())
+        .sum::<usize>();
+        floats * std::mem::size_of::<f32>() + self.dones.len() + self.time_outs.len()
+    }
+}
+
 /// Figures of one PPO update.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct UpdateStats {

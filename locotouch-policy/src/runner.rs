@@ -450,6 +450,11 @@ impl<E: VecEnv> Runner<PpoTrainer<E>> {
 }
 
 impl<E: VecEnv> PpoTrainer<E> {
+    /// The last iteration's rollout.
+    pub fn rollout(&self) -> &Rollout {
+        &self.rollout
+    }
+
     /// PPO for `env` with a fresh actor-critic; returns averaged over the last `window` episodes.
     pub fn new(env: E, policy: ActorCriticConfig, ppo: PpoConfig, window: usize) -> Result<Self> {
         if policy.obs_dim != env.obs_dim()
