@@ -18,7 +18,7 @@ out=out
 mkdir -p "$out"
 rm -f "$out/results.md"
 cargo build --release --example evaluate --example deploy
-bin=target/release/examples
+bin="${CARGO_TARGET_DIR:-target}/release/examples"
 for model in teacher_warm student; do
   "$bin/evaluate" --model "models/$model" --trajectories "$trajectories" --worlds "$worlds" \
     --json "$out/eval_$model.json" --markdown "$out/results.md"
