@@ -234,40 +234,40 @@ fn main() -> Result<(), Error> {
     // The loop's cost per training sample, this run's iterations but its first (warm-up).
     let logs = &runner.history[first_this_run..];
     let logs = if logs.len() > 1 { &logs[1..] } else { logs };
-    let mut total = [0.0f64; 5];
-    for l in logs {
-        let steps = runner.algorithm.ppo.config.steps_per_env as f64
-            * runner.algorithm.env.num_envs() as f64;
-        let seconds = steps / l.steps_per_s.max(1e-12);
-        let part = |k: &str| l.get(k).unwrap_or(0.0);
-        total[0] += steps;
-        total[1] += seconds;
-        total[2] += part("time/env_s");
-        total[3] += part("time/inference_s");
-        total[4] += part("time/update_s");
-    }
+    let per_iteration =
+        (runner.algorithm.ppo.config.steps_per_env * runner.algorithm.env.num_envs()) as f64;
+    let samples = per_iteration * logs.len() as f64;
+    let seconds = |k: &str| logs.iter().map(|l| l.get(k).unwrap_or(0.0)).sum::<f64>();
+    let total_s: f64 = logs
+        .iter()
+        .map(|l| per_iteration / l.steps_per_s.max(1e-12))
+        .sum();
+    let (env_s, inference_s, update_s) = (
+        seconds("time/env_s"),
+        seconds("time/inference_s"),
+        seconds("time/update_s"),
+    );
     // What one stored training sample costs: the rollout's buffers over its samples.
     let rollout = runner.algorithm.rollout();
-    let samples = rollout.steps * rollout.envs;
-    if samples > 0 {
+    let stored = rollout.steps * rollout.envs;
+    if stored > 0 {
         println!(
-            "memory: {:.0} bytes per stored sample ({} samples in {:.1} MB)",
-            rollout.bytes() as f64 / samples as f64,
-            samples,
+            "memory: {:.0} bytes per stored sample ({stored} samples in {:.1} MB)",
+            rollout.bytes() as f64 / stored as f64,
             rollout.bytes() as f64 / 1e6
         );
     }
-    if total[0] > 0.0 {
-        let ms = |s: f64| 1e3 * s / total[0];
+    if samples > 0.0 {
+        let ms = |s: f64| 1e3 * s / samples;
         println!(
             "ms per training sample ({} threads, {} iterations): {:.4} (environment {:.4}, inference {:.4}, update {:.4}, other {:.4})",
             args.threads,
             logs.len(),
-            ms(total[1]),
-            ms(total[2]),
-            ms(total[3]),
-            ms(total[4]),
-            ms(total[1] - total[2] - total[3] - total[4]),
+            ms(total_s),
+            ms(env_s),
+            ms(inference_s),
+            ms(update_s),
+            ms(total_s - env_s - inference_s - update_s),
         );
     }
     Ok(())

@@ -234,11 +234,15 @@ impl Default for ObjectBalance {
 /// After this long without a contact centroid the level lie-down forgets the object, s.
 const CONTACT_STALE_S: f64 = 0.25;
 
+/// A foot's position in the base frame, m.
+type Foot = [f32; 3];
+
 /// The level lie-down's memory.
 #[derive(Debug, Clone, Copy, Default)]
 struct LevelState {
-    /// Where the feet start, m (base frame; lifted feet put down).
-    from_feet: Option<[[f32; 3]; 4]>,
+    /// Where the feet start (lifted feet put down) and where the lying pose puts them, m
+    /// (base frame).
+    feet: Option<([Foot; 4], [Foot; 4])>,
     /// The roll and pitch correction, rad.
     correction_rad: [f32; 2],
     /// The last contact centroid (x, y), m, and when it came, s.
@@ -343,8 +347,13 @@ impl Supervisor {
         }
     }
 
+    /// How far the current interpolation has come, 0 to 1.
+    fn progress(&self, now_s: f64) -> f32 {
+        ((now_s - self.started_s) / self.config.interpolation_s).clamp(0.0, 1.0) as f32
+    }
+
     fn interpolate(&self, to: &[f32; NUM_JOINTS], now_s: f64) -> ([f32; NUM_JOINTS], bool) {
-        let s = ((now_s - self.started_s) / self.config.interpolation_s).clamp(0.0, 1.0) as f32;
+        let s = self.progress(now_s);
         let mut out = [0.0; NUM_JOINTS];
         for i in 0..NUM_JOINTS {
             out[i] = self.from[i] + s * (to[i] - self.from[i]);
@@ -376,7 +385,8 @@ impl Supervisor {
         let gravity = input.projected_gravity_in_base.filter(|g| {
             g.iter().all(|v| v.is_finite()) && g.iter().map(|v| v * v).sum::<f32>() > 0.25
         });
-        let from = *self.level.from_feet.get_or_insert_with(|| {
+        let lie_pose = &self.config.lie_pose;
+        let (from, to) = *self.level.feet.get_or_insert_with(|| {
             let mut feet = kinematics::feet_in_base(&self.from);
             // Every foot as low along gravity as the lowest (the ground): a lifted foot goes down.
             let g = gravity.unwrap_or([0.0, 0.0, -1.0]);
@@ -388,7 +398,7 @@ impl Supervisor {
                     p[k] += d * g[k];
                 }
             }
-            feet
+            (feet, kinematics::feet_in_base(lie_pose))
         });
         // The tilt to hold: level, or rolling the object back to the centre.
         let mut want = [0.0f32; 2];
@@ -437,10 +447,8 @@ impl Supervisor {
                 *c = (*c + level.gain_per_s * dt_s * (tilt[k] - want[k])).clamp(-max, max);
             }
         }
-        let u =
-            ((input.now_s - self.started_s) / self.config.interpolation_s).clamp(0.0, 1.0) as f32;
+        let u = self.progress(input.now_s);
         let s = u * u * (3.0 - 2.0 * u);
-        let to = kinematics::feet_in_base(&self.config.lie_pose);
         let [roll, pitch] = self.level.correction_rad;
         let (sr, cr) = roll.sin_cos();
         let (sp, cp) = pitch.sin_cos();

@@ -197,33 +197,25 @@ impl Mlp {
             self.backward_blocks(cache, dy, dx, par);
             return;
         }
-        let batch = cache.batch;
-        let n = self.layers.len();
-        let mut dz = std::mem::take(&mut cache.grad_a);
-        let mut da = std::mem::take(&mut cache.grad_b);
-        ensure_len(&mut dz, dy.len());
-        self.output_activation
-            .backward_from_output(&cache.outs[n - 1], dy, &mut dz);
-        let mut dx = dx;
-        for k in (0..n).rev() {
-            let input = if k == 0 {
-                &cache.input
-            } else {
-                &cache.outs[k - 1]
-            };
-            let layer = &mut self.layers[k];
-            if k == 0 {
-                layer.backward(input, &dz, batch, dx.as_deref_mut(), par);
-            } else {
-                ensure_len(&mut da, batch * layer.inputs());
-                layer.backward(input, &dz, batch, Some(&mut da), par);
-                ensure_len(&mut dz, da.len());
-                self.activation
-                    .backward_from_output(&cache.outs[k - 1], &da, &mut dz);
-            }
-        }
-        cache.grad_a = dz;
-        cache.grad_b = da;
+        let (batch, n) = (cache.batch, self.layers.len());
+        let MlpCache {
+            input,
+            outs,
+            grad_a,
+            grad_b,
+            ..
+        } = cache;
+        let layers = &mut self.layers;
+        backward_rows(
+            (self.activation, self.output_activation),
+            n,
+            input,
+            |k| outs[k].as_slice(),
+            dy,
+            (grad_a, grad_b),
+            dx,
+            |k, x, dz, dx| layers[k].backward(x, dz, batch, dx, par),
+        );
     }
 
     fn backward_blocks(
@@ -256,48 +248,24 @@ impl Mlp {
             let r0 = c * BACKWARD_BLOCK_ROWS;
             let rows = BACKWARD_BLOCK_ROWS.min(batch - r0);
             let span = |w: usize| r0 * w..(r0 + rows) * w;
-            block.grads.resize_with(n, Default::default);
-            let out_w = this.outputs();
-            ensure_len(&mut block.dz, rows * out_w);
-            this.output_activation.backward_from_output(
-                &outs[n - 1][span(out_w)],
-                &dy[span(out_w)],
-                &mut block.dz[..rows * out_w],
+            let BackwardBlock { dz, da, grads } = block;
+            grads.resize_with(n, Default::default);
+            backward_rows(
+                (this.activation, this.output_activation),
+                n,
+                &input[span(inputs)],
+                |k| &outs[k][span(this.layers[k].outputs())],
+                &dy[span(this.outputs())],
+                (dz, da),
+                dx.as_deref_mut(),
+                |k, x, dz, dx| {
+                    let layer = &this.layers[k];
+                    let (dw, db) = &mut grads[k];
+                    ensure_len(dw, layer.outputs() * layer.inputs());
+                    ensure_len(db, layer.outputs());
+                    layer.backward_rows_into(x, dz, rows, dw, db, dx, Par::Seq);
+                },
             );
-            for k in (0..n).rev() {
-                let layer = &this.layers[k];
-                let (i, o) = (layer.inputs(), layer.outputs());
-                let x = if k == 0 {
-                    &input[span(i)]
-                } else {
-                    &outs[k - 1][span(i)]
-                };
-                let (dw, db) = &mut block.grads[k];
-                ensure_len(dw, o * i);
-                ensure_len(db, o);
-                if k == 0 {
-                    let dx = dx.as_deref_mut();
-                    layer.backward_rows_into(x, &block.dz[..rows * o], rows, dw, db, dx, Par::Seq);
-                } else {
-                    ensure_len(&mut block.da, rows * i);
-                    let da = &mut block.da[..rows * i];
-                    layer.backward_rows_into(
-                        x,
-                        &block.dz[..rows * o],
-                        rows,
-                        dw,
-                        db,
-                        Some(da),
-                        Par::Seq,
-                    );
-                    ensure_len(&mut block.dz, rows * i);
-                    this.activation.backward_from_output(
-                        &outs[k - 1][span(i)],
-                        &block.da[..rows * i],
-                        &mut block.dz[..rows * i],
-                    );
-                }
-            }
         };
         if par.degree() > 1 {
             use rayon::prelude::*;
@@ -328,6 +296,38 @@ impl Mlp {
                     .zip(db)
                     .for_each(|(g, d)| *g += d);
             }
+        }
+    }
+}
+
+/// The backward recursion over some rows of one forward pass: the output activation's
+/// gradient, then for each layer, last first, `linear(k, x, dz, dx)` (layer `k`'s parameter
+/// gradients from its input rows `x` and output gradient `dz`, and its input gradient into `dx`:
+/// the caller's `dx` for the first layer, the scratch for the others) and the activation before
+/// it. `input` and `outs(k)` are those rows of the pass's input and of layer `k`'s output;
+/// `(dz, da)` are the two gradient buffers the recursion alternates between.
+#[allow(clippy::too_many_arguments)]
+fn backward_rows<'a>(
+    (activation, output_activation): (Activation, Activation),
+    layers: usize,
+    input: &'a [f32],
+    outs: impl Fn(usize) -> &'a [f32],
+    dy: &[f32],
+    (dz, da): (&mut Vec<f32>, &mut Vec<f32>),
+    mut dx: Option<&mut [f32]>,
+    mut linear: impl FnMut(usize, &[f32], &[f32], Option<&mut [f32]>),
+) {
+    ensure_len(dz, dy.len());
+    output_activation.backward_from_output(outs(layers - 1), dy, dz);
+    for k in (0..layers).rev() {
+        let x = if k == 0 { input } else { outs(k - 1) };
+        if k == 0 {
+            linear(k, x, dz, dx.as_deref_mut());
+        } else {
+            ensure_len(da, x.len());
+            linear(k, x, dz, Some(da));
+            ensure_len(dz, da.len());
+            activation.backward_from_output(x, da, dz);
         }
     }
 }
