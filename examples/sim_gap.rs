@@ -11,7 +11,9 @@
 //!
 //! The diagnosis first calibrates the skin (footprint and threshold fitted to the recording,
 //! reported apart from the effects; `--calibrate-on HEALTHY.jsonl` calibrates on another
-//! recording of the same skin instead, so that a changed footprint is an effect).
+//! recording of the same skin instead, so that a changed footprint is an effect; the threshold,
+//! a readout gain that drifts between sessions, is still refitted to the recording and
+//! reported).
 //!
 //! Prints the diagnosis, writes `OUT.json` (`gap_before`, `gap_after`, `noise_floor`,
 //! `model_form_floor`, `calibration`, `effects`, `dropped`,
@@ -70,9 +72,10 @@ struct Args {
     #[arg(long)]
     exclude: Vec<String>,
     /// Calibrate the skin on this healthy recording of it first, then diagnose `--measured`
-    /// against that calibration (a footprint or threshold that differs is then an effect:
-    /// `contact_spread`, `threshold_scale`). Without it, the diagnosis calibrates on the
-    /// measured recording itself and reports the calibration apart.
+    /// against that calibration: a footprint that differs is then an effect
+    /// (`contact_spread`); the threshold is refitted to `--measured` and reported with the
+    /// calibration. Without it, the diagnosis calibrates on the measured recording itself and
+    /// reports the calibration apart.
     #[arg(long)]
     calibrate_on: Option<PathBuf>,
     /// A healthy recording of the same robot with the dynamics fields, moving as `--measured`
@@ -244,7 +247,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 100.0 * cal.gap_nominal,
                 100.0 * cal.gap_calibrated
             );
+            // The reference pins the footprint; the threshold (a readout gain that drifts
+            // between sessions) is refitted to this recording and reported.
             config.calibrate = false;
+            config.refit_threshold = true;
             cal.model
         }
         None => SensorModel::baseline(),

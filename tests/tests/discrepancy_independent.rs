@@ -84,6 +84,7 @@ fn run_against_reference(skin: &Skin, hidden: &Hidden, seed: u64, seconds: f64) 
     let (trace, maps) = recording(skin, hidden, seed, seconds);
     let config = DiagnosisConfig {
         calibrate: false,
+        refit_threshold: true,
         ..config(seed)
     };
     diagnose(&trace, &maps, RATE_HZ, &cal.model, &config).unwrap()
@@ -331,6 +332,16 @@ fn confusion_table() {
             );
             if !ok {
                 println!("    {}", d.verdict);
+                for s in &d.steps {
+                    println!(
+                        "    step {}: LR {:.1} (critical {:.1}), held-out {:.3} -> {:.3} %",
+                        serde_json::to_string(&s.effect).unwrap_or_default(),
+                        s.lr,
+                        s.critical_lr,
+                        100.0 * s.holdout_gap_before,
+                        100.0 * s.holdout_gap_after
+                    );
+                }
             }
         }
     }

@@ -225,6 +225,32 @@ pub(crate) fn fit(
     Ok(with(best.0, best.1, best.2))
 }
 
+/// Fits the threshold of `start` alone on `fit_frames` (its footprint kept), over
+/// `config.threshold_scale_range` times `nominal`'s threshold and then finely around the best.
+pub(crate) fn fit_threshold(
+    start: &SensorModel,
+    nominal: &SensorModel,
+    trace: &WorldTrace,
+    measured: &[TaxelMap],
+    fit_frames: &[usize],
+    config: &CalibrationConfig,
+) -> Result<SensorModel> {
+    config.validated()?;
+    let [t_lo, t_hi] = config.threshold_scale_range;
+    let mut thresholds: Vec<f64> = log_grid(t_lo, t_hi, 81)
+        .into_iter()
+        .map(|k| k * nominal.threshold_n)
+        .collect();
+    thresholds.push(start.threshold_n);
+    let (coarse, _) = profile_threshold(start, trace, measured, fit_frames, &thresholds)?;
+    let mut fine = log_grid(coarse / 1.1, coarse * 1.1, 41);
+    fine.push(coarse);
+    let (th, _) = profile_threshold(start, trace, measured, fit_frames, &fine)?;
+    let mut m = start.clone();
+    m.threshold_n = th;
+    Ok(m)
+}
+
 /// The report of a calibrated model against the nominal.
 pub(crate) fn report(
     model: SensorModel,
@@ -266,7 +292,9 @@ pub(crate) fn report(
 /// `block_s` blocks, the gap reported on the others. Use it on a recording of the skin known
 /// to be healthy, then diagnose other recordings against [`Calibration::model`] with
 /// calibration off (`DiagnosisConfig::calibrate = false`): a footprint or threshold that then
-/// differs is an effect (`contact_spread`, `threshold_scale`) of those recordings.
+/// differs is an effect (`contact_spread`, `threshold_scale`) of those recordings; with
+/// `DiagnosisConfig::refit_threshold` as well, the threshold is refitted to each recording and
+/// reported, and a footprint that differs is the effect (`contact_spread`).
 pub fn calibrate(
     trace: &WorldTrace,
     measured: &[TaxelMap],

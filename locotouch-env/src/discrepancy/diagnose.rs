@@ -162,6 +162,16 @@ pub struct DiagnosisConfig {
     /// (`contact_spread` and `threshold_scale` are then calibration, not effects). Default
     /// true; false for a baseline already calibrated on a healthy recording of the skin.
     pub calibrate: bool,
+    /// With `calibrate` off (a baseline calibrated on a healthy reference recording of the
+    /// skin), refit the threshold to this recording all the same and keep the baseline's
+    /// footprint: a footprint that differs is then an effect (`contact_spread`), a threshold
+    /// that differs is reported in the calibration (a readout gain that drifts from session to
+    /// session), and `threshold_scale` is not searched. On the binary maps of a smooth contact a
+    /// wider contact and a lower threshold widen the footprint alike, so a skin whose contact
+    /// mechanics are not the model's reads a wider contact as both; the footprint is what the
+    /// reference pins. Default false (`threshold_scale` an effect like any other); `sim_gap
+    /// --calibrate-on` sets it.
+    pub refit_threshold: bool,
     /// How the calibration searches.
     pub calibration: CalibrationConfig,
 }
@@ -176,6 +186,7 @@ impl Default for DiagnosisConfig {
             structure_z: 5.0,
             seed: 0,
             calibrate: true,
+            refit_threshold: false,
             calibration: CalibrationConfig::default(),
         }
     }
@@ -635,7 +646,8 @@ pub(super) fn split(
     Ok((fit_frames, holdout_frames))
 }
 
-/// Refits the calibration (footprint, threshold) of `base` with `effects` in place.
+/// Refits the calibration of `base` with `effects` in place: footprint and threshold, or the
+/// threshold alone (`DiagnosisConfig::refit_threshold` without `calibrate`).
 fn recalibrate(
     base: &mut SensorModel,
     effects: &[SensorEffect],
@@ -643,17 +655,31 @@ fn recalibrate(
     data: &Data,
     config: &DiagnosisConfig,
 ) -> Result<()> {
-    let refit = super::calibrate::fit(
-        &base.with_all(effects),
-        nominal,
-        data.trace,
-        data.measured,
-        &data.fit_frames,
-        &config.calibration,
-    )?;
-    base.footprint_x_m = refit.footprint_x_m;
-    base.footprint_y_m = refit.footprint_y_m;
-    base.threshold_n = refit.threshold_n;
+    let with = base.with_all(effects);
+    if config.calibrate {
+        let refit = super::calibrate::fit(
+            &with,
+            nominal,
+            data.trace,
+            data.measured,
+            &data.fit_frames,
+            &config.calibration,
+        )?;
+        base.footprint_x_m = refit.footprint_x_m;
+        base.footprint_y_m = refit.footprint_y_m;
+        base.threshold_n = refit.threshold_n;
+    } else {
+        // The footprint stays the baseline's (an effect's footprint is the effect's).
+        let refit = super::calibrate::fit_threshold(
+            &with,
+            nominal,
+            data.trace,
+            data.measured,
+            &data.fit_frames,
+            &config.calibration,
+        )?;
+        base.threshold_n = refit.threshold_n;
+    }
     Ok(())
 }
 
@@ -695,15 +721,12 @@ pub fn diagnose(
     let base_maps = render(&nominal, trace)?;
     let gap_nominal = mean(&frame_gaps(&base_maps, measured, &data.holdout_frames));
     // Calibration first: the skin's footprint and threshold.
-    let mut base_model = if config.calibrate {
-        super::calibrate::fit(
-            &nominal,
-            &nominal,
-            trace,
-            measured,
-            &data.fit_frames,
-            &config.calibration,
-        )?
+    // Whether the baseline is refitted at all (fully, or its threshold alone).
+    let recalibrates = config.calibrate || config.refit_threshold;
+    let mut base_model = if recalibrates {
+        let mut m = nominal.clone();
+        recalibrate(&mut m, &[], &nominal, &data, config)?;
+        m
     } else {
         nominal.clone()
     };
@@ -719,7 +742,8 @@ pub fn diagnose(
         .copied()
         .filter(|k| {
             !(config.calibrate
-                && matches!(k, EffectKind::ContactSpread | EffectKind::ThresholdScale))
+                && matches!(k, EffectKind::ContactSpread | EffectKind::ThresholdScale)
+                || config.refit_threshold && *k == EffectKind::ThresholdScale)
         })
         .collect();
 
@@ -831,7 +855,7 @@ pub fn diagnose(
         for i in 0..effects.len() {
             refine_accepted(&base_model, &mut effects, i, &data)?;
         }
-        if config.calibrate {
+        if recalibrates {
             recalibrate(&mut base_model, &effects, &nominal, &data, config)?;
         }
         model = base_model.with_all(&effects);
@@ -932,7 +956,7 @@ pub fn diagnose(
                 for j in 0..others.len() {
                     refine_accepted(&base, &mut others, j, &data)?;
                 }
-                if config.calibrate && pass < 2 {
+                if recalibrates && pass < 2 {
                     recalibrate(&mut base, &others, &nominal, &data, config)?;
                 }
             }
@@ -1048,7 +1072,7 @@ pub fn diagnose(
     let gap_before = gap_nominal;
     let residual_before =
         data.residual(&base_maps, &data.holdout_frames, rate_hz, nominal.flip_rate);
-    let calibration = config.calibrate.then(|| {
+    let calibration = recalibrates.then(|| {
         let mut cal_model = base_model.clone();
         cal_model.flip_rate = nominal.flip_rate;
         let gap_cal = mean(&frame_gaps(
