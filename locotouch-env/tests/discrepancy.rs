@@ -193,6 +193,22 @@ fn two_hidden_effects_are_both_named() {
 }
 
 #[test]
+fn random_flips_beside_a_dead_line_are_named_not_taken_for_structure() {
+    // A dead line never disagrees; counted among live taxels that flip at 3 % it would read as
+    // per-taxel structure and leave the flips unexplained.
+    let truth = SensorModel::baseline()
+        .with(&SensorEffect::DeadColumn { column: 7 })
+        .with(&SensorEffect::RandomFlips { rate: 0.03 });
+    let d = run(&truth, 12, &EffectKind::ALL);
+    println!("{}", d.verdict);
+    let mut n = names(&d);
+    n.sort_unstable();
+    assert_eq!(n, ["dead_column", "random_flips"], "{}", d.verdict);
+    assert!(!d.unexplained, "{}", d.verdict);
+    assert!(d.residual_after.taxel_dispersion_z < 5.0, "{}", d.verdict);
+}
+
+#[test]
 fn an_effect_near_the_limit_is_named_right_or_not_at_all() {
     let d = one(SensorEffect::Latency { seconds: 0.0025 }, 11);
     assert!(

@@ -332,6 +332,17 @@ fn confusion_table() {
             );
             if !ok {
                 println!("    {}", d.verdict);
+                let r = &d.residual_after;
+                println!(
+                    "    residual: off-edge {:.4} over {:.0} readings (flip rate {:.4}), dispersion z {:.1}, persistence z {:.1}, edge slow {:.4} fast {:.4}",
+                    r.off_edge_rate,
+                    r.off_edge_readings,
+                    d.model.flip_rate,
+                    r.taxel_dispersion_z,
+                    r.persistence_z,
+                    r.edge_rate_slow,
+                    r.edge_rate_fast
+                );
                 for s in &d.steps {
                     println!(
                         "    step {}: LR {:.1} (critical {:.1}), held-out {:.3} -> {:.3} %",

@@ -156,8 +156,9 @@ fn profile_threshold(
     Ok(best)
 }
 
-/// Fits the footprint (per axis) and the threshold of `start` on `fit_frames`; `nominal` is
-/// what the scales are reported against.
+/// Fits the footprint (per axis) and the threshold of `start` on `fit_frames`, or with
+/// `footprint` false the threshold alone (over the threshold range, then finely around the
+/// best); `nominal` is what the scales are reported against.
 pub(crate) fn fit(
     start: &SensorModel,
     nominal: &SensorModel,
@@ -165,10 +166,25 @@ pub(crate) fn fit(
     measured: &[TaxelMap],
     fit_frames: &[usize],
     config: &CalibrationConfig,
+    footprint: bool,
 ) -> Result<SensorModel> {
     config.validated()?;
     let [f_lo, f_hi] = config.footprint_scale_range;
     let [t_lo, t_hi] = config.threshold_scale_range;
+    if !footprint {
+        let mut thresholds: Vec<f64> = log_grid(t_lo, t_hi, 81)
+            .into_iter()
+            .map(|k| k * nominal.threshold_n)
+            .collect();
+        thresholds.push(start.threshold_n);
+        let (coarse, _) = profile_threshold(start, trace, measured, fit_frames, &thresholds)?;
+        let mut fine = log_grid(coarse / 1.1, coarse * 1.1, 41);
+        fine.push(coarse);
+        let (th, _) = profile_threshold(start, trace, measured, fit_frames, &fine)?;
+        let mut m = start.clone();
+        m.threshold_n = th;
+        return Ok(m);
+    }
     let with = |sx: f64, sy: f64, th: f64| {
         let mut m = start.clone();
         m.footprint_x_m = nominal.footprint_x_m * sx;
@@ -225,32 +241,6 @@ pub(crate) fn fit(
     Ok(with(best.0, best.1, best.2))
 }
 
-/// Fits the threshold of `start` alone on `fit_frames` (its footprint kept), over
-/// `config.threshold_scale_range` times `nominal`'s threshold and then finely around the best.
-pub(crate) fn fit_threshold(
-    start: &SensorModel,
-    nominal: &SensorModel,
-    trace: &WorldTrace,
-    measured: &[TaxelMap],
-    fit_frames: &[usize],
-    config: &CalibrationConfig,
-) -> Result<SensorModel> {
-    config.validated()?;
-    let [t_lo, t_hi] = config.threshold_scale_range;
-    let mut thresholds: Vec<f64> = log_grid(t_lo, t_hi, 81)
-        .into_iter()
-        .map(|k| k * nominal.threshold_n)
-        .collect();
-    thresholds.push(start.threshold_n);
-    let (coarse, _) = profile_threshold(start, trace, measured, fit_frames, &thresholds)?;
-    let mut fine = log_grid(coarse / 1.1, coarse * 1.1, 41);
-    fine.push(coarse);
-    let (th, _) = profile_threshold(start, trace, measured, fit_frames, &fine)?;
-    let mut m = start.clone();
-    m.threshold_n = th;
-    Ok(m)
-}
-
 /// The report of a calibrated model against the nominal.
 pub(crate) fn report(
     model: SensorModel,
@@ -303,7 +293,7 @@ pub fn calibrate(
     config: &CalibrationConfig,
 ) -> Result<Calibration> {
     let (fit_frames, holdout) = super::diagnose::split(trace, measured, block_s)?;
-    let model = fit(nominal, nominal, trace, measured, &fit_frames, config)?;
+    let model = fit(nominal, nominal, trace, measured, &fit_frames, config, true)?;
     let gap = |m: &SensorModel| -> Result<f64> {
         let maps = SensorRenderer::new(m.clone())?.render_noise_free(trace)?;
         Ok(super::diagnose::mean(&super::diagnose::frame_gaps(
@@ -348,6 +338,7 @@ mod tests {
             &maps,
             &fit_frames,
             &CalibrationConfig::default(),
+            true,
         )
         .unwrap();
         // A noise-free match is a sharp optimum: the search must not step past it.

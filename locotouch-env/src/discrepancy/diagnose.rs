@@ -425,9 +425,25 @@ impl Data<'_> {
         (b - a).norm() * rate_hz
     }
 
-    fn residual(&self, sim: &[TaxelMap], frames: &[usize], rate_hz: f64, p: f64) -> Residual {
+    fn residual(
+        &self,
+        sim: &[TaxelMap],
+        frames: &[usize],
+        rate_hz: f64,
+        model: &SensorModel,
+    ) -> Residual {
         let rows = self.taxels / self.cols;
         let cols = self.cols;
+        let p = model.flip_rate;
+        // The model's dead lines read 0 in the model and in a recording that has them: they
+        // never disagree, and counted beside live taxels they would read as structure (a
+        // rate of 0 among taxels at the flip rate).
+        let dead: Vec<bool> = (0..self.taxels)
+            .map(|t| {
+                model.dead_rows.contains(&(t / cols + 1))
+                    || model.dead_columns.contains(&(t % cols + 1))
+            })
+            .collect();
         let mut per_taxel = vec![0.0; self.taxels];
         // Off-edge: readings per taxel and disagreements there.
         let mut off_n = vec![0.0f64; self.taxels];
@@ -456,6 +472,9 @@ impl Data<'_> {
                     if m {
                         measured_on += 1;
                     }
+                }
+                if dead[t] {
+                    continue;
                 }
                 if edge[t] {
                     fe_n += 1.0;
@@ -655,31 +674,22 @@ fn recalibrate(
     data: &Data,
     config: &DiagnosisConfig,
 ) -> Result<()> {
-    let with = base.with_all(effects);
+    let refit = super::calibrate::fit(
+        &base.with_all(effects),
+        nominal,
+        data.trace,
+        data.measured,
+        &data.fit_frames,
+        &config.calibration,
+        config.calibrate,
+    )?;
+    // Without `calibrate` the footprint stays the baseline's (an effect's footprint is the
+    // effect's).
     if config.calibrate {
-        let refit = super::calibrate::fit(
-            &with,
-            nominal,
-            data.trace,
-            data.measured,
-            &data.fit_frames,
-            &config.calibration,
-        )?;
         base.footprint_x_m = refit.footprint_x_m;
         base.footprint_y_m = refit.footprint_y_m;
-        base.threshold_n = refit.threshold_n;
-    } else {
-        // The footprint stays the baseline's (an effect's footprint is the effect's).
-        let refit = super::calibrate::fit_threshold(
-            &with,
-            nominal,
-            data.trace,
-            data.measured,
-            &data.fit_frames,
-            &config.calibration,
-        )?;
-        base.threshold_n = refit.threshold_n;
     }
+    base.threshold_n = refit.threshold_n;
     Ok(())
 }
 
@@ -996,8 +1006,7 @@ pub fn diagnose(
     // the flips is the model-form floor; the readings away from it decide whether structure
     // remains.
     let mut floor = noise_floor(&model, &current, &data, config.bootstrap.min(30), &mut rng);
-    let mut residual_after =
-        data.residual(&current, &data.holdout_frames, rate_hz, model.flip_rate);
+    let mut residual_after = data.residual(&current, &data.holdout_frames, rate_hz, &model);
     let mut gap_after_now = mean(&frame_gaps(&current, measured, &data.holdout_frames));
     let off = &residual_after;
     let off_se = (model.flip_rate.max(1e-6) / off.off_edge_readings.max(1.0)).sqrt();
@@ -1038,8 +1047,7 @@ pub fn diagnose(
                 holdout_gap_before: before,
                 holdout_gap_after: before,
             });
-            residual_after =
-                data.residual(&current, &data.holdout_frames, rate_hz, model.flip_rate);
+            residual_after = data.residual(&current, &data.holdout_frames, rate_hz, &model);
         } else {
             unexplained = true;
         }
@@ -1070,8 +1078,7 @@ pub fn diagnose(
         Vec::new()
     };
     let gap_before = gap_nominal;
-    let residual_before =
-        data.residual(&base_maps, &data.holdout_frames, rate_hz, nominal.flip_rate);
+    let residual_before = data.residual(&base_maps, &data.holdout_frames, rate_hz, &nominal);
     let calibration = recalibrates.then(|| {
         let mut cal_model = base_model.clone();
         cal_model.flip_rate = nominal.flip_rate;
