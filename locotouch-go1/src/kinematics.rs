@@ -8,6 +8,7 @@
 //! RL. The supervisor's level lie-down uses these to move the feet in the base frame.
 
 use locotouch_gait::Leg;
+use std::f32::consts::{PI, TAU};
 
 /// Hip (abduction) joint x offset from the trunk's origin, m (front legs +, rear legs -).
 pub const HIP_OFFSET_X_M: f32 = 0.1881;
@@ -70,7 +71,8 @@ pub fn joints_for_foot(leg: Leg, foot_in_base: [f32; 3]) -> [f32; 3] {
     // In the y-z plane the foot is at distance d sideways and -zp downward in the hip's frame.
     let r2 = (y * y + z * z).max(d * d + 1e-8);
     let zp0 = -(r2 - d * d).sqrt();
-    let q0 = z.atan2(y) - zp0.atan2(d);
+    // A difference of two angles: brought into (-pi, pi] (the hip's range is about +-0.86).
+    let q0 = (z.atan2(y) - zp0.atan2(d) + PI).rem_euclid(TAU) - PI;
     // The planar two-link problem in the thigh's plane, reach clamped.
     let reach = (x * x + zp0 * zp0).sqrt().max(1e-6);
     let max_reach = 0.999 * (THIGH_LENGTH_M + CALF_LENGTH_M);

@@ -36,3 +36,31 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_inverse_gives_the_hip_angle_in_its_range_not_a_turn_away() {
+    // Found by the property above: the hip came back as 5.830 (-0.4527 + 2 pi).
+    let q = [
+        -0.452_698_47,
+        -0.284_302_95,
+        -2.315_077_5,
+        0.0,
+        0.0,
+        -0.9,
+        0.0,
+        0.0,
+        -0.9,
+        0.0,
+        0.0,
+        -0.9,
+    ];
+    let back = joints_for_feet(&feet_in_base(&q));
+    for k in 0..12 {
+        assert!(
+            (back[k] - q[k]).abs() < 1e-3,
+            "joint {k}: {} -> {}",
+            q[k],
+            back[k]
+        );
+    }
+}
