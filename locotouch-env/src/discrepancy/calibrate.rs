@@ -171,13 +171,19 @@ pub(crate) fn fit(
     config.validated()?;
     let [f_lo, f_hi] = config.footprint_scale_range;
     let [t_lo, t_hi] = config.threshold_scale_range;
+    let thresholds: Vec<f64> = log_grid(t_lo, t_hi, 81)
+        .into_iter()
+        .map(|k| k * nominal.threshold_n)
+        .collect();
+    // The wide grid and the starting model's own threshold (a sharp optimum there is missed
+    // between grid points otherwise).
+    let with_start = {
+        let mut t = thresholds.clone();
+        t.push(start.threshold_n);
+        t
+    };
     if !footprint {
-        let mut thresholds: Vec<f64> = log_grid(t_lo, t_hi, 81)
-            .into_iter()
-            .map(|k| k * nominal.threshold_n)
-            .collect();
-        thresholds.push(start.threshold_n);
-        let (coarse, _) = profile_threshold(start, trace, measured, fit_frames, &thresholds)?;
+        let (coarse, _) = profile_threshold(start, trace, measured, fit_frames, &with_start)?;
         let mut fine = log_grid(coarse / 1.1, coarse * 1.1, 41);
         fine.push(coarse);
         let (th, _) = profile_threshold(start, trace, measured, fit_frames, &fine)?;
@@ -192,21 +198,14 @@ pub(crate) fn fit(
         m.threshold_n = th;
         m
     };
-    let thresholds: Vec<f64> = log_grid(t_lo, t_hi, 81)
-        .into_iter()
-        .map(|k| k * nominal.threshold_n)
-        .collect();
     // Both axes together on the wide grid, and the starting model's own footprint (a sharp
     // optimum there is missed between grid points otherwise).
     let start_scale = [
         start.footprint_x_m / nominal.footprint_x_m,
         start.footprint_y_m / nominal.footprint_y_m,
     ];
-    let (thresholds_start, l_start) = profile_threshold(start, trace, measured, fit_frames, &{
-        let mut t = thresholds.clone();
-        t.push(start.threshold_n);
-        t
-    })?;
+    let (thresholds_start, l_start) =
+        profile_threshold(start, trace, measured, fit_frames, &with_start)?;
     let mut best = (start_scale[0], start_scale[1], thresholds_start, l_start);
     for s in log_grid(f_lo, f_hi, 23) {
         let (th, l) = profile_threshold(

@@ -438,12 +438,7 @@ impl Data<'_> {
         // The model's dead lines read 0 in the model and in a recording that has them: they
         // never disagree, and counted beside live taxels they would read as structure (a
         // rate of 0 among taxels at the flip rate).
-        let dead: Vec<bool> = (0..self.taxels)
-            .map(|t| {
-                model.dead_rows.contains(&(t / cols + 1))
-                    || model.dead_columns.contains(&(t % cols + 1))
-            })
-            .collect();
+        let dead: Vec<bool> = (0..self.taxels).map(|t| model.is_dead(t, cols)).collect();
         let mut per_taxel = vec![0.0; self.taxels];
         // Off-edge: readings per taxel and disagreements there.
         let mut off_n = vec![0.0f64; self.taxels];

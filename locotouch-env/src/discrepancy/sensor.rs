@@ -239,6 +239,13 @@ impl SensorModel {
         m
     }
 
+    /// Whether reading `index` (0-based, row-major, `cols` readings a row) is on one of the
+    /// model's dead lines.
+    pub fn is_dead(&self, index: usize, cols: usize) -> bool {
+        self.dead_rows.contains(&(index / cols + 1))
+            || self.dead_columns.contains(&(index % cols + 1))
+    }
+
     /// This model with every effect of `effects` added, in order.
     pub fn with_all<'a>(&self, effects: impl IntoIterator<Item = &'a SensorEffect>) -> Self {
         effects.into_iter().fold(self.clone(), |m, e| m.with(e))
@@ -537,9 +544,7 @@ impl SensorRenderer {
 
     /// Whether a reading (0-based row-major index) is on a dead line.
     pub fn is_dead(&self, index: usize) -> bool {
-        let cols = self.layout.cols;
-        self.model.dead_rows.contains(&(index / cols + 1))
-            || self.model.dead_columns.contains(&(index % cols + 1))
+        self.model.is_dead(index, self.layout.cols)
     }
 
     /// Adds the model's seeded flips to noise-free maps (each reading flips with `flip_rate`,
