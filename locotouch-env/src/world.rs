@@ -438,6 +438,62 @@ enum Role {
     OtherRobot,
 }
 
+/// The collision groups of the robot's links. Every robot collider is a member of
+/// `GROUP_ROBOT` and meets the ground and the object. With self-collisions each link is also
+/// a member of a group of its own and meets the groups of every other link except those it
+/// shares a joint with: a joint's two bodies overlap at the joint by construction and never
+/// touch (their joints have contacts disabled as well). Filtering them here keeps their pairs
+/// out of the broad phase, where rapier would otherwise create them and look each one up in
+/// the joint graph every step (28 of the Go1's 75 pairs). A robot of more links than there
+/// are groups left (29) keeps one group for all its links and the joints' filtering alone.
+fn robot_link_groups(
+    links: &[RigidBodyHandle],
+    joints: impl Iterator<Item = (RigidBodyHandle, RigidBodyHandle)>,
+    self_collisions: bool,
+) -> HashMap<RigidBodyHandle, InteractionGroups> {
+    const FIRST_LINK_BIT: usize = 3;
+    let shared = GROUP_GROUND | GROUP_OBJECT;
+    let one_group = |filter: Group| {
+        links
+            .iter()
+            .map(|&b| {
+                let groups = InteractionGroups::new(GROUP_ROBOT, filter, InteractionTestMode::And);
+                (b, groups)
+            })
+            .collect()
+    };
+    if !self_collisions {
+        return one_group(shared);
+    }
+    if links.len() > 32 - FIRST_LINK_BIT {
+        return one_group(shared | GROUP_ROBOT);
+    }
+    let bit = |i: usize| Group::from_bits_retain(1 << (FIRST_LINK_BIT + i));
+    let index: HashMap<RigidBodyHandle, usize> =
+        links.iter().enumerate().map(|(i, &b)| (b, i)).collect();
+    let all_links = (0..links.len()).fold(Group::empty(), |g, i| g | bit(i));
+    let mut filters: Vec<Group> = (0..links.len()).map(|i| all_links - bit(i)).collect();
+    for (b1, b2) in joints {
+        if let (Some(&i1), Some(&i2)) = (index.get(&b1), index.get(&b2)) {
+            filters[i1] -= bit(i2);
+            filters[i2] -= bit(i1);
+        }
+    }
+    links
+        .iter()
+        .zip(filters)
+        .enumerate()
+        .map(|(i, (&b, filter))| {
+            let groups = InteractionGroups::new(
+                GROUP_ROBOT | bit(i),
+                shared | filter,
+                InteractionTestMode::And,
+            );
+            (b, groups)
+        })
+        .collect()
+}
+
 fn cfg_err(name: &'static str, reason: &'static str) -> EnvError {
     EnvError::InvalidConfig {
         name,
@@ -643,18 +699,22 @@ impl World {
         }
         // Materials combine as `PhysicsConfig::materials` says (default: the authors' scene).
         let (friction_rule, restitution_rule) = config.materials.bodies();
-        let robot_filter = if config.self_collisions {
-            GROUP_GROUND | GROUP_OBJECT | GROUP_ROBOT
-        } else {
-            GROUP_GROUND | GROUP_OBJECT
-        };
+        let link_groups = robot_link_groups(
+            &robot_bodies,
+            impulse_joints.iter().map(|(_, j)| (j.body1(), j.body2())),
+            config.self_collisions,
+        );
         for (c, co) in colliders.iter_mut() {
             if collider_role.contains_key(&c) {
-                co.set_collision_groups(InteractionGroups::new(
-                    GROUP_ROBOT,
-                    robot_filter,
-                    InteractionTestMode::And,
-                ));
+                let groups = co
+                    .parent()
+                    .and_then(|b| link_groups.get(&b).copied())
+                    .unwrap_or(InteractionGroups::new(
+                        GROUP_ROBOT,
+                        GROUP_GROUND | GROUP_OBJECT,
+                        InteractionTestMode::And,
+                    ));
+                co.set_collision_groups(groups);
             } else {
                 co.set_collision_groups(InteractionGroups::new(
                     GROUP_OBJECT,
@@ -1471,5 +1531,71 @@ fn set_body(bodies: &mut RigidBodySet, h: RigidBodyHandle, pose: Pose, v: Vector
         rb.set_position(pose, true);
         rb.set_linvel(v, true);
         rb.set_angvel(Vector::ZERO, true);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// The broad-phase pairs of a Go1 standing for a second, as (collider, collider).
+    fn pairs_after_standing(
+        config: PhysicsConfig,
+    ) -> (World, Vec<(ColliderHandle, ColliderHandle)>) {
+        let mut w = World::go1(config).unwrap();
+        let q = crate::default_joint_pos();
+        for _ in 0..200 {
+            w.step(&q).unwrap();
+        }
+        let pairs = w
+            .state
+            .narrow_phase
+            .contact_pairs()
+            .map(|p| (p.collider1, p.collider2))
+            .collect();
+        (w, pairs)
+    }
+
+    #[test]
+    fn a_joints_two_links_never_pair_while_other_links_and_the_ground_do() {
+        let (w, pairs) = pairs_after_standing(PhysicsConfig::default());
+        let body = |c: ColliderHandle| w.state.colliders[c].parent();
+        let jointed = |a: ColliderHandle, b: ColliderHandle| match (body(a), body(b)) {
+            (Some(a), Some(b)) => w.state.impulse_joints.joints_between(a, b).next().is_some(),
+            _ => false,
+        };
+        assert!(pairs.iter().all(|&(a, b)| !jointed(a, b)));
+        let robot = |c: ColliderHandle| w.collider_role.contains_key(&c);
+        let self_pairs = pairs.iter().filter(|&&(a, b)| robot(a) && robot(b)).count();
+        // The thighs pass within the prediction margin of the back cover's sides.
+        assert!(self_pairs > 10, "{self_pairs} self pairs");
+        // Every foot pairs with the ground; the trunk, well above it, does not.
+        for f in w.feet {
+            assert!(
+                pairs
+                    .iter()
+                    .any(|&p| p == (f, w.ground) || p == (w.ground, f))
+            );
+        }
+        for &c in &w.base_colliders {
+            assert!(
+                !pairs
+                    .iter()
+                    .any(|&p| p == (c, w.ground) || p == (w.ground, c))
+            );
+        }
+    }
+
+    #[test]
+    fn without_self_collisions_no_two_robot_links_pair() {
+        let config = PhysicsConfig {
+            self_collisions: false,
+            ..PhysicsConfig::default()
+        };
+        let (w, pairs) = pairs_after_standing(config);
+        let robot = |c: ColliderHandle| w.collider_role.contains_key(&c);
+        assert!(!pairs.iter().any(|&(a, b)| robot(a) && robot(b)));
+        assert!(pairs.iter().any(|&(a, b)| a == w.ground || b == w.ground));
     }
 }
