@@ -161,6 +161,16 @@ pub struct PhysicsConfig {
     /// the module docs for how impulse joints get it). Default [0, 0, 0]: none, as the
     /// authors' training; the Go1 model file states 0.01 on every joint.
     pub armature_kg_m2: [f32; 3],
+    /// Contact prediction distance of every pair with the ground or the object, m: contacts
+    /// are solved (speculatively) from this separation on. Default 0.02 (rapier's default):
+    /// with 0.01 or 0.005 foot impacts overshoot the joint limits more (0.22 rad at 0.005).
+    pub contact_prediction_m: f32,
+    /// Contact prediction distance between two of the robot's links, m (at most
+    /// `contact_prediction_m`). Default 0.005: the links rarely touch, and at 0.02 the thighs,
+    /// which pass 1.5 cm from the back cover's sides, kept about 25 link pairs in the narrow
+    /// phase and their speculative contacts in the solver every step (a quarter of the step).
+    /// The object's pair with the ground gets `2 contact_prediction_m - self_contact_prediction_m`.
+    pub self_contact_prediction_m: f32,
 }
 
 impl Default for PhysicsConfig {
@@ -179,6 +189,8 @@ impl Default for PhysicsConfig {
             motor: MotorModel::DcMotor,
             actuator_latency_s: 0.0,
             armature_kg_m2: [0.0; 3],
+            contact_prediction_m: 0.02,
+            self_contact_prediction_m: 0.005,
         }
     }
 }
@@ -527,6 +539,16 @@ impl World {
         if !(config.actuator_latency_s.is_finite() && config.actuator_latency_s >= 0.0) {
             return Err(cfg_err("actuator_latency_s", "must be finite and >= 0"));
         }
+        if !(config.self_contact_prediction_m.is_finite()
+            && config.self_contact_prediction_m > 0.0
+            && config.contact_prediction_m.is_finite()
+            && config.contact_prediction_m >= config.self_contact_prediction_m)
+        {
+            return Err(cfg_err(
+                "self_contact_prediction_m/contact_prediction_m",
+                "must be finite, > 0, and the link pairs' at most the others'",
+            ));
+        }
         if config.solver_iterations == 0 {
             return Err(cfg_err("solver_iterations", "must be >= 1"));
         }
@@ -756,8 +778,18 @@ impl World {
             ground_body,
             &mut bodies,
         );
+        // Contacts are predicted from `self_contact_prediction_m` (rapier's scene-wide distance)
+        // between two links, and from `contact_prediction_m` in every pair with the ground or
+        // the object (their colliders' margins make up the difference).
+        let margin = config.contact_prediction_m - config.self_contact_prediction_m;
+        colliders[ground].set_prediction_margin(margin);
+        if let Some((_, c)) = object {
+            colliders[c].set_prediction_margin(margin);
+        }
         let mut params = IntegrationParameters {
             dt: config.dt_s,
+            normalized_prediction_distance: config.self_contact_prediction_m,
+            length_unit: 1.0,
             ..IntegrationParameters::default()
         };
         params.num_solver_iterations = config.solver_iterations;
@@ -952,6 +984,9 @@ impl World {
                 )),
             body,
             &mut self.state.bodies,
+        );
+        self.state.colliders[collider].set_prediction_margin(
+            self.config.contact_prediction_m - self.config.self_contact_prediction_m,
         );
         self.object = Some((body, collider));
         Ok(())
@@ -1568,7 +1603,7 @@ mod tests {
         assert!(pairs.iter().all(|&(a, b)| !jointed(a, b)));
         let robot = |c: ColliderHandle| w.collider_role.contains_key(&c);
         let self_pairs = pairs.iter().filter(|&&(a, b)| robot(a) && robot(b)).count();
-        // The thighs pass within the prediction margin of the back cover's sides.
+        // The thighs' and the cover's AABBs overlap (their pairs stay, with no points).
         assert!(self_pairs > 10, "{self_pairs} self pairs");
         // Every foot pairs with the ground; the trunk, well above it, does not.
         for f in w.feet {
@@ -1585,6 +1620,59 @@ mod tests {
                     .any(|&p| p == (c, w.ground) || p == (w.ground, c))
             );
         }
+    }
+
+    /// Pairs of two robot links that hold contact points, and pairs with the ground that do.
+    fn pairs_with_points(config: PhysicsConfig) -> (usize, usize) {
+        let (w, pairs) = pairs_after_standing(config);
+        let robot = |c: ColliderHandle| w.collider_role.contains_key(&c);
+        let points = |a: ColliderHandle, b: ColliderHandle| {
+            w.state
+                .narrow_phase
+                .contact_pair(a, b)
+                .is_some_and(|p| p.manifolds().iter().any(|m| !m.points.is_empty()))
+        };
+        let links = pairs
+            .iter()
+            .filter(|&&(a, b)| robot(a) && robot(b) && points(a, b))
+            .count();
+        let ground = pairs
+            .iter()
+            .filter(|&&(a, b)| (a == w.ground || b == w.ground) && points(a, b))
+            .count();
+        (links, ground)
+    }
+
+    #[test]
+    fn link_pairs_predict_contacts_over_their_own_distance_and_ground_pairs_over_theirs() {
+        // At 2 cm the thighs, 1.5 cm from the back cover's sides, hold (speculative) points.
+        let wide = PhysicsConfig {
+            self_contact_prediction_m: 0.02,
+            ..PhysicsConfig::default()
+        };
+        let (links_wide, ground_wide) = pairs_with_points(wide);
+        let (links, ground) = pairs_with_points(PhysicsConfig::default());
+        assert!(
+            links_wide >= 2,
+            "{links_wide} link pairs with points at 2 cm"
+        );
+        assert_eq!(links, 0, "{links} link pairs with points at 0.5 cm");
+        // The ground's pairs keep `contact_prediction_m` whatever the links' distance.
+        assert_eq!(ground, ground_wide);
+        assert!(ground >= 4);
+    }
+
+    #[test]
+    fn a_link_prediction_wider_than_the_ground_prediction_is_refused() {
+        let config = PhysicsConfig {
+            self_contact_prediction_m: 0.03,
+            ..PhysicsConfig::default()
+        };
+        let err = World::go1(config)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(err.contains("self_contact_prediction_m"), "{err}");
     }
 
     #[test]
