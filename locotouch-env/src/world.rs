@@ -173,6 +173,15 @@ pub struct PhysicsConfig {
     pub self_contact_prediction_m: f32,
 }
 
+impl PhysicsConfig {
+    /// The prediction margin of the ground's and the object's colliders, m: what they add to
+    /// rapier's scene-wide distance (`self_contact_prediction_m`, the link pairs') so that every
+    /// pair with them is predicted over `contact_prediction_m`.
+    fn ground_and_object_prediction_margin_m(&self) -> f32 {
+        self.contact_prediction_m - self.self_contact_prediction_m
+    }
+}
+
 impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
@@ -781,7 +790,7 @@ impl World {
         // Contacts are predicted from `self_contact_prediction_m` (rapier's scene-wide distance)
         // between two links, and from `contact_prediction_m` in every pair with the ground or
         // the object (their colliders' margins make up the difference).
-        let margin = config.contact_prediction_m - config.self_contact_prediction_m;
+        let margin = config.ground_and_object_prediction_margin_m();
         colliders[ground].set_prediction_margin(margin);
         if let Some((_, c)) = object {
             colliders[c].set_prediction_margin(margin);
@@ -985,9 +994,8 @@ impl World {
             body,
             &mut self.state.bodies,
         );
-        self.state.colliders[collider].set_prediction_margin(
-            self.config.contact_prediction_m - self.config.self_contact_prediction_m,
-        );
+        self.state.colliders[collider]
+            .set_prediction_margin(self.config.ground_and_object_prediction_margin_m());
         self.object = Some((body, collider));
         Ok(())
     }
