@@ -188,14 +188,19 @@ impl ActorCritic {
         Ok(())
     }
 
-    /// The actor's forward cache (for training code that needs the output and backward).
-    pub(crate) fn actor_parts(&mut self) -> (&mut Mlp, &mut MlpCache, &mut GaussianHead) {
-        (&mut self.actor, &mut self.actor_cache, &mut self.head)
-    }
-
-    /// The critic and its cache.
-    pub(crate) fn critic_parts(&mut self) -> (&mut Mlp, &mut MlpCache) {
-        (&mut self.critic, &mut self.critic_cache)
+    /// The actor, its cache and the head; and the critic and its cache (disjoint borrows, so
+    /// that the two sides of an update can run side by side).
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn parts(
+        &mut self,
+    ) -> (
+        (&mut Mlp, &mut MlpCache, &mut GaussianHead),
+        (&mut Mlp, &mut MlpCache),
+    ) {
+        (
+            (&mut self.actor, &mut self.actor_cache, &mut self.head),
+            (&mut self.critic, &mut self.critic_cache),
+        )
     }
 }
 

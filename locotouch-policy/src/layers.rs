@@ -114,6 +114,39 @@ impl Activation {
         }
     }
 
+    /// In place on rows of `y` (`[rows, bias.len()]`): `y <- f(y + bias)`, the bias added to
+    /// every row (one pass over `y` for a linear layer's bias and its activation).
+    #[inline]
+    pub fn forward_bias_inplace(self, bias: &[f32], y: &mut [f32]) {
+        let rows = y.chunks_exact_mut(bias.len().max(1));
+        match self {
+            Activation::Elu => pulp::Arch::new().dispatch(
+                #[inline(always)]
+                || {
+                    for row in rows {
+                        row.iter_mut().zip(bias).for_each(|(x, &b)| {
+                            let z = *x + b;
+                            let e = expm1_nonpositive(z);
+                            *x = if z <= 0.0 { e } else { z };
+                        })
+                    }
+                },
+            ),
+            Activation::Relu => {
+                for row in rows {
+                    row.iter_mut()
+                        .zip(bias)
+                        .for_each(|(x, &b)| *x = (*x + b).max(0.0));
+                }
+            }
+            Activation::Identity => {
+                for row in rows {
+                    row.iter_mut().zip(bias).for_each(|(x, &b)| *x += b);
+                }
+            }
+        }
+    }
+
     /// `dx = dy * f'(x)`, given the output `y = f(x)` (enough for ELU and ReLU).
     #[inline]
     pub fn backward_from_output(self, y: &[f32], dy: &[f32], dx: &mut [f32]) {
@@ -223,6 +256,32 @@ impl Linear {
             true,
             par,
         );
+    }
+
+    /// `y [batch, out] = f(x [batch, in] W^T + b)`: the product, then the bias and the
+    /// activation `f` in one pass over `y`.
+    pub fn forward_activated(
+        &self,
+        x: &[f32],
+        batch: usize,
+        y: &mut [f32],
+        activation: Activation,
+        par: Par,
+    ) {
+        let (i, o) = (self.inputs(), self.outputs());
+        gemm(
+            y,
+            batch,
+            o,
+            i,
+            x,
+            false,
+            &self.weight.value,
+            true,
+            false,
+            par,
+        );
+        activation.forward_bias_inplace(&self.bias.value, y);
     }
 
     /// Accumulates `dW += dy^T x`, `db += sum dy`; writes `dx = dy W` when given.

@@ -4,7 +4,7 @@ use rand::Rng;
 
 use crate::layers::{Activation, Linear};
 use crate::param::{Module, Param};
-use crate::tensor::{Par, ensure_len, row_chunks};
+use crate::tensor::{Par, ensure_at_least, ensure_len, row_chunks};
 
 /// A stack of [`Linear`] layers with an activation after every hidden layer.
 ///
@@ -108,6 +108,19 @@ impl Mlp {
         self.forward_from(None, batch, cache, par)
     }
 
+    /// Like [`Mlp::forward`], taking the input by swapping `x` into the cache instead of copying
+    /// it: `x` comes back holding the cache's previous input buffer (contents unspecified).
+    pub fn forward_swapping_input<'c>(
+        &self,
+        x: &mut Vec<f32>,
+        batch: usize,
+        cache: &'c mut MlpCache,
+        par: Par,
+    ) -> &'c [f32] {
+        std::mem::swap(&mut cache.input, x);
+        self.forward_from(None, batch, cache, par)
+    }
+
     /// Forward for inference only: like [`Mlp::forward`] without keeping a copy of the input
     /// (so `backward` must not follow).
     pub fn forward_inference<'c>(
@@ -176,13 +189,12 @@ impl Mlp {
             let (done, rest) = outs.split_at_mut(k);
             let out = rest[0].as_mut();
             let input: &[f32] = if k == 0 { x } else { done[k - 1].as_ref() };
-            layer.forward(input, rows, out, par);
             let act = if k + 1 == n {
                 self.output_activation
             } else {
                 self.activation
             };
-            act.forward_inplace(out);
+            layer.forward_activated(input, rows, out, act, par);
         }
     }
 
@@ -317,17 +329,26 @@ fn backward_rows<'a>(
     mut dx: Option<&mut [f32]>,
     mut linear: impl FnMut(usize, &[f32], &[f32], Option<&mut [f32]>),
 ) {
-    ensure_len(dz, dy.len());
-    output_activation.backward_from_output(outs(layers - 1), dy, dz);
+    // Both buffers sized once for the widest layer, then sliced: resizing them layer by layer
+    // would zero-fill every time one grows.
+    let widest = (0..layers)
+        .map(|k| outs(k).len())
+        .chain([input.len()])
+        .max()
+        .unwrap_or(0);
+    ensure_at_least(dz, widest);
+    ensure_at_least(da, widest);
+    let mut dz_len = dy.len();
+    output_activation.backward_from_output(outs(layers - 1), dy, &mut dz[..dz_len]);
     for k in (0..layers).rev() {
         let x = if k == 0 { input } else { outs(k - 1) };
         if k == 0 {
-            linear(k, x, dz, dx.as_deref_mut());
+            linear(k, x, &dz[..dz_len], dx.as_deref_mut());
         } else {
-            ensure_len(da, x.len());
-            linear(k, x, dz, Some(da));
-            ensure_len(dz, da.len());
-            activation.backward_from_output(x, da, dz);
+            let da = &mut da[..x.len()];
+            linear(k, x, &dz[..dz_len], Some(&mut *da));
+            dz_len = x.len();
+            activation.backward_from_output(x, da, &mut dz[..dz_len]);
         }
     }
 }

@@ -91,16 +91,30 @@ impl Adam {
                 let f = 1.0 - c.learning_rate * c.weight_decay;
                 p.value.iter_mut().for_each(|w| *w *= f);
             }
-            for i in 0..p.value.len() {
-                let mut g = p.grad[i];
-                if c.weight_decay > 0.0 && !c.decoupled {
-                    g += c.weight_decay * p.value[i];
-                }
-                m[i] = c.beta1 * m[i] + (1.0 - c.beta1) * g;
-                v[i] = c.beta2 * v[i] + (1.0 - c.beta2) * g * g;
-                let denom = (v[i] / bc2).sqrt() + c.epsilon;
-                p.value[i] -= step_size * m[i] / denom;
-            }
+            let l2 = if c.weight_decay > 0.0 && !c.decoupled {
+                c.weight_decay
+            } else {
+                0.0
+            };
+            // Elementwise with no bounds checks, compiled for the CPU's widest vectors (the
+            // arithmetic, and so the bits, as element by element).
+            pulp::Arch::new().dispatch(
+                #[inline(always)]
+                || {
+                    let elements = p
+                        .value
+                        .iter_mut()
+                        .zip(&p.grad)
+                        .zip(m.iter_mut().zip(v.iter_mut()));
+                    for ((w, &g), (m, v)) in elements {
+                        let g = if l2 > 0.0 { g + l2 * *w } else { g };
+                        *m = c.beta1 * *m + (1.0 - c.beta1) * g;
+                        *v = c.beta2 * *v + (1.0 - c.beta2) * g * g;
+                        let denom = (*v / bc2).sqrt() + c.epsilon;
+                        *w -= step_size * *m / denom;
+                    }
+                },
+            );
         });
     }
 }

@@ -7,8 +7,9 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::actor_critic::ActorCritic;
-use crate::distributions::kl_divergence;
+use crate::distributions::{GaussianHead, kl_divergence};
 use crate::error::{PolicyError, Result};
+use crate::mlp::{Mlp, MlpCache};
 use crate::optim::{Adam, AdamConfig};
 use crate::param::Module;
 use crate::tensor::Par;
@@ -354,21 +355,53 @@ pub struct Ppo {
     scratch: Scratch,
 }
 
+/// Buffers of the update, reused across mini-batches so that a steady size allocates nothing.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     idx: Vec<usize>,
+    actor: ActorScratch,
+    critic: CriticScratch,
+}
+
+/// The actor's side of a mini-batch: its gathered rows and gradients.
+#[derive(Debug, Clone, Default)]
+struct ActorScratch {
     obs: Vec<f32>,
-    critic_obs: Vec<f32>,
     actions: Vec<f32>,
     logp_old: Vec<f32>,
     adv: Vec<f32>,
-    ret: Vec<f32>,
-    v_old: Vec<f32>,
     mu_old: Vec<f32>,
     logp: Vec<f32>,
     dlogp: Vec<f32>,
     dmean: Vec<f32>,
+}
+
+/// The critic's side of a mini-batch.
+#[derive(Debug, Clone, Default)]
+struct CriticScratch {
+    obs: Vec<f32>,
+    ret: Vec<f32>,
+    v_old: Vec<f32>,
     dv: Vec<f32>,
+}
+
+/// What the actor's side of a mini-batch reports.
+struct ActorStats {
+    surrogate_loss: f32,
+    entropy: f32,
+    kl: f32,
+}
+
+/// The threads each network gets when the actor's and the critic's sides of a mini-batch run
+/// side by side (`None`: one after the other, on `par`). They share no state, so either way
+/// gives the same bits; side by side, each runs on its own thread, the batch-level
+/// parallelism whole networks have rather than the row blocks of one.
+fn side_by_side(par: Par) -> Option<Par> {
+    match par.degree() {
+        0 | 1 => None,
+        2 | 3 => Some(Par::Seq),
+        n => Some(Par::rayon(n / 2)),
+    }
 }
 
 impl Ppo {
@@ -420,11 +453,6 @@ impl Ppo {
     ) -> Result<UpdateStats> {
         let total = rollout.steps * rollout.envs;
         let mb = (total / self.config.minibatches).max(1);
-        let (od, cd, ad) = (
-            self.policy.config.obs_dim,
-            self.policy.config.critic_obs_dim,
-            self.policy.config.actions,
-        );
         let mut stats = UpdateStats::default();
         let mut count = 0usize;
         let mut s = std::mem::take(&mut self.scratch);
@@ -434,16 +462,7 @@ impl Ppo {
         for _ in 0..self.config.epochs {
             idx.shuffle(rng);
             for chunk in idx.chunks(mb).take(self.config.minibatches) {
-                let b = chunk.len();
-                gather(&rollout.obs, od, chunk, &mut s.obs);
-                gather(&rollout.critic_obs, cd, chunk, &mut s.critic_obs);
-                gather(&rollout.actions, ad, chunk, &mut s.actions);
-                gather(&rollout.means, ad, chunk, &mut s.mu_old);
-                gather(&rollout.log_probs, 1, chunk, &mut s.logp_old);
-                gather(&rollout.advantages, 1, chunk, &mut s.adv);
-                gather(&rollout.returns, 1, chunk, &mut s.ret);
-                gather(&rollout.values, 1, chunk, &mut s.v_old);
-                let st = self.minibatch(&mut s, &rollout.log_std, b, par)?;
+                let st = self.minibatch(&mut s, rollout, chunk, par)?;
                 stats.value_loss += st.value_loss;
                 stats.surrogate_loss += st.surrogate_loss;
                 stats.entropy += st.entropy;
@@ -464,50 +483,36 @@ impl Ppo {
         Ok(stats)
     }
 
+    /// One mini-batch (the rows `chunk` of `rollout`): both losses and their gradients, the
+    /// learning rate adapted to the KL, the gradient norm clipped, and one Adam step.
     fn minibatch(
         &mut self,
         s: &mut Scratch,
-        log_std_old: &[f32],
-        b: usize,
+        rollout: &Rollout,
+        chunk: &[usize],
         par: Par,
     ) -> Result<UpdateStats> {
-        let cfg = self.config.clone();
-        let ad = self.policy.config.actions;
+        let cfg = &self.config;
         self.policy.zero_grad();
-        let (actor, actor_cache, head) = self.policy.actor_parts();
-        let mean = actor.forward(&s.obs, b, actor_cache, par).to_vec();
-        let kl = kl_divergence(&s.mu_old, log_std_old, &mean, &head.log_std.value);
+        let ((actor, actor_cache, head), (critic, critic_cache)) = self.policy.parts();
+        let Scratch {
+            actor: sa,
+            critic: sc,
+            ..
+        } = s;
+        let mut actor_side =
+            |par| actor_minibatch(actor, actor_cache, head, sa, rollout, chunk, cfg, par);
+        let mut critic_side =
+            |par| critic_minibatch(critic, critic_cache, sc, rollout, chunk, cfg, par);
+        let (a, vloss) = match side_by_side(par) {
+            Some(inner) => rayon::join(|| actor_side(inner), || critic_side(inner)),
+            None => (actor_side(par), critic_side(par)),
+        };
         if let LrSchedule::Adaptive { kl_target } = cfg.schedule {
             self.optimizer.config.learning_rate =
-                adapt_learning_rate(self.optimizer.config.learning_rate, kl, kl_target);
+                adapt_learning_rate(self.optimizer.config.learning_rate, a.kl, kl_target);
         }
-        s.logp.resize(b, 0.0);
-        s.dlogp.resize(b, 0.0);
-        head.log_prob(&mean, &s.actions, &mut s.logp);
-        let surrogate = surrogate_loss(&s.logp, &s.logp_old, &s.adv, cfg.clip, &mut s.dlogp);
-        // d loss / d logp is dlogp; log p depends on the mean and log_std.
-        s.dmean.clear();
-        s.dmean.resize(b * ad, 0.0);
-        head.backward_log_prob(&mean, &s.actions, &s.dlogp, &mut s.dmean);
-        let entropy = head.entropy();
-        head.backward_entropy(-cfg.entropy_coef);
-        actor.backward(actor_cache, &s.dmean, None, par);
-
-        let (critic, critic_cache) = self.policy.critic_parts();
-        let values = critic.forward(&s.critic_obs, b, critic_cache, par).to_vec();
-        s.dv.resize(b, 0.0);
-        let vloss = value_loss(
-            &values,
-            &s.v_old,
-            &s.ret,
-            cfg.clip,
-            cfg.clipped_value_loss,
-            &mut s.dv,
-        );
-        s.dv.iter_mut().for_each(|g| *g *= cfg.value_coef);
-        critic.backward(critic_cache, &s.dv, None, par);
-
-        if !(surrogate.is_finite() && vloss.is_finite()) {
+        if !(a.surrogate_loss.is_finite() && vloss.is_finite()) {
             return Err(PolicyError::NonFinite {
                 what: "PPO loss",
                 iteration: self.optimizer.step as usize,
@@ -517,13 +522,83 @@ impl Ppo {
         self.optimizer.step(&mut self.policy);
         Ok(UpdateStats {
             value_loss: vloss,
-            surrogate_loss: surrogate,
-            entropy,
-            kl,
+            surrogate_loss: a.surrogate_loss,
+            entropy: a.entropy,
+            kl: a.kl,
             learning_rate: 0.0,
             grad_norm,
         })
     }
+}
+
+/// The actor's side of a mini-batch: gathers its rows, runs the actor, and accumulates the
+/// gradients of the clipped surrogate and the entropy bonus into the actor and the head.
+#[allow(clippy::too_many_arguments)]
+fn actor_minibatch(
+    actor: &mut Mlp,
+    cache: &mut MlpCache,
+    head: &mut GaussianHead,
+    s: &mut ActorScratch,
+    rollout: &Rollout,
+    chunk: &[usize],
+    cfg: &PpoConfig,
+    par: Par,
+) -> ActorStats {
+    let (b, od, ad) = (chunk.len(), actor.inputs(), head.actions());
+    gather(&rollout.obs, od, chunk, &mut s.obs);
+    gather(&rollout.actions, ad, chunk, &mut s.actions);
+    gather(&rollout.means, ad, chunk, &mut s.mu_old);
+    gather(&rollout.log_probs, 1, chunk, &mut s.logp_old);
+    gather(&rollout.advantages, 1, chunk, &mut s.adv);
+    // The gathered rows become the cache's input (swapped in, not copied).
+    let mean = actor.forward_swapping_input(&mut s.obs, b, cache, par);
+    let kl = kl_divergence(&s.mu_old, &rollout.log_std, mean, &head.log_std.value);
+    s.logp.resize(b, 0.0);
+    s.dlogp.resize(b, 0.0);
+    head.log_prob(mean, &s.actions, &mut s.logp);
+    let surrogate = surrogate_loss(&s.logp, &s.logp_old, &s.adv, cfg.clip, &mut s.dlogp);
+    // d loss / d logp is dlogp; log p depends on the mean and log_std.
+    s.dmean.clear();
+    s.dmean.resize(b * ad, 0.0);
+    head.backward_log_prob(mean, &s.actions, &s.dlogp, &mut s.dmean);
+    let entropy = head.entropy();
+    head.backward_entropy(-cfg.entropy_coef);
+    actor.backward(cache, &s.dmean, None, par);
+    ActorStats {
+        surrogate_loss: surrogate,
+        entropy,
+        kl,
+    }
+}
+
+/// The critic's side of a mini-batch: gathers its rows, runs the critic, and accumulates the
+/// (weighted) value loss's gradients into it; returns the value loss.
+fn critic_minibatch(
+    critic: &mut Mlp,
+    cache: &mut MlpCache,
+    s: &mut CriticScratch,
+    rollout: &Rollout,
+    chunk: &[usize],
+    cfg: &PpoConfig,
+    par: Par,
+) -> f32 {
+    let b = chunk.len();
+    gather(&rollout.critic_obs, critic.inputs(), chunk, &mut s.obs);
+    gather(&rollout.returns, 1, chunk, &mut s.ret);
+    gather(&rollout.values, 1, chunk, &mut s.v_old);
+    let values = critic.forward_swapping_input(&mut s.obs, b, cache, par);
+    s.dv.resize(b, 0.0);
+    let vloss = value_loss(
+        values,
+        &s.v_old,
+        &s.ret,
+        cfg.clip,
+        cfg.clipped_value_loss,
+        &mut s.dv,
+    );
+    s.dv.iter_mut().for_each(|g| *g *= cfg.value_coef);
+    critic.backward(cache, &s.dv, None, par);
+    vloss
 }
 
 fn gather(src: &[f32], width: usize, idx: &[usize], dst: &mut Vec<f32>) {

@@ -95,6 +95,15 @@ pub(crate) fn ensure_len(v: &mut Vec<f32>, len: usize) {
     }
 }
 
+/// Grows `v` to at least `len` (never shrinks it; contents unspecified), for scratch that is
+/// used as slices of varying length.
+#[inline]
+pub(crate) fn ensure_at_least(v: &mut Vec<f32>, len: usize) {
+    if v.len() < len {
+        v.resize(len, 0.0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

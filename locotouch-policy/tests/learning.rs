@@ -349,6 +349,86 @@ fn results_are_bit_identical_whatever_the_thread_count() {
 }
 
 #[test]
+fn a_ppo_update_of_large_mini_batches_is_bit_identical_whatever_the_thread_count() {
+    use locotouch_policy::{Ppo, Rollout};
+    use rand::SeedableRng;
+    // Two mini-batches of 2,050 rows (past the backward pass's row blocks, with a short last
+    // block): the actor's and the critic's sides run one after the other on one thread, side
+    // by side on two, and side by side each on two threads on four.
+    let n = 4100;
+    let wave = |len: usize, k: usize| -> Vec<f32> {
+        (0..len)
+            .map(|i| (((i * k) % 1009) as f32 / 504.5 - 1.0) * 0.8)
+            .collect()
+    };
+    let run = |threads: Threads| {
+        let config = ActorCriticConfig {
+            obs_dim: 40,
+            critic_obs_dim: 44,
+            actor_hidden: vec![64, 32],
+            critic_hidden: vec![48, 32],
+            ..ActorCriticConfig::default()
+        };
+        let mut ppo = Ppo::new(
+            PpoConfig {
+                epochs: 2,
+                minibatches: 2,
+                steps_per_env: 1,
+                ..PpoConfig::default()
+            },
+            ActorCritic::new(config).unwrap(),
+        )
+        .unwrap();
+        let mut r = Rollout {
+            steps: 1,
+            envs: n,
+            obs: wave(n * 40, 7919),
+            critic_obs: wave(n * 44, 104_729),
+            actions: wave(n * 12, 31),
+            values: wave(n, 17),
+            returns: wave(n, 23),
+            advantages: wave(n, 29),
+            rewards: vec![0.0; n],
+            dones: vec![false; n],
+            time_outs: vec![false; n],
+            ..Rollout::default()
+        };
+        r.means = vec![0.0; n * 12];
+        ppo.policy
+            .act_inference(&r.obs, n, &mut r.means, threads.par())
+            .unwrap();
+        r.log_std = ppo.policy.head.log_std.value.clone();
+        r.log_probs = vec![0.0; n];
+        ppo.policy
+            .head
+            .log_prob(&r.means, &r.actions, &mut r.log_probs);
+        let mut shuffle = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let stats = ppo.update(&r, &mut shuffle, threads.par()).unwrap();
+        let mut p = Vec::new();
+        ppo.policy.visit(&mut |x| p.extend_from_slice(&x.value));
+        (p, stats)
+    };
+    let (one, stats) = run(Threads::Single);
+    assert!(stats.value_loss > 0.0 && stats.kl > 0.0, "{stats:?}");
+    let fresh = ActorCritic::new(ActorCriticConfig {
+        obs_dim: 40,
+        critic_obs_dim: 44,
+        actor_hidden: vec![64, 32],
+        critic_hidden: vec![48, 32],
+        ..ActorCriticConfig::default()
+    })
+    .unwrap();
+    let mut initial = Vec::new();
+    fresh.visit(&mut |x| initial.extend_from_slice(&x.value));
+    assert_ne!(one, initial, "the update moved no weight");
+    for threads in [Threads::Count(2), Threads::Count(4)] {
+        let (other, other_stats) = run(threads);
+        assert_eq!(one, other, "{threads:?}");
+        assert_eq!(stats, other_stats, "{threads:?}");
+    }
+}
+
+#[test]
 fn the_same_runner_drives_dagger_logs_it_and_resumes_it() {
     use locotouch_policy::{DaggerTrainer, Runner};
     let dir = std::env::temp_dir().join(format!("locotouch-dagger-{}", std::process::id()));
