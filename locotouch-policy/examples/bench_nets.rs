@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use clap::Parser;
 use locotouch_policy::{
-    ActorCritic, ActorCriticConfig, Module, Par, Ppo, PpoConfig, Rollout, Student, StudentCache,
-    StudentConfig, StudentRuntime, Threads, masked_mse,
+    ActorCritic, ActorCriticConfig, Module, Par, Ppo, PpoConfig, Rollout, SequenceBlocks, Student,
+    StudentConfig, StudentRuntime, Threads,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -186,14 +186,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut s = student;
     let (props, tacs, labels, mask) = sequences(&mut rng, t * b);
     let mut opt = locotouch_policy::Adam::new(locotouch_policy::AdamConfig::adamw(5e-4), &s);
-    let mut cache = StudentCache::default();
-    // One training step: forward, masked MSE, backward through time, AdamW.
+    let mut blocks = SequenceBlocks::default();
+    // One training step as the distillation takes it: forward, masked MSE and backward through
+    // time (blocks of sequences, one thread a block), AdamW.
     let mut train_step = |props: &[f32], tacs: &[f32], labels: &[f32], mask: &[f32], t, b| {
         s.zero_grad();
-        s.forward(props, tacs, t, b, None, &mut cache, par)
+        blocks
+            .accumulate_masked_mse(&mut s, props, tacs, labels, mask, t, b, par)
             .expect("shapes");
-        let (_, g) = masked_mse(cache.actions(), labels, mask, 12);
-        s.backward(&mut cache, &g, par).expect("shapes");
         opt.step(&mut s);
     };
     if want("student_train_t50_b16") {

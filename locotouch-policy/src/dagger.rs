@@ -25,10 +25,11 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::actor_critic::ActorCritic;
+use crate::data_parallel::{SequenceBlocks, masked_squared_error};
 use crate::error::{PolicyError, Result, check_len};
 use crate::optim::{Adam, AdamConfig};
 use crate::param::Module;
-use crate::student::{Student, StudentCache, StudentRuntime};
+use crate::student::{Student, StudentRuntime};
 use crate::tensor::Par;
 
 /// Observations of a distillation environment, `[envs, ...]`.
@@ -330,7 +331,8 @@ pub struct Dagger {
     pub optimizer: Adam,
     /// Every episode recorded so far.
     pub buffer: Vec<Episode>,
-    cache: StudentCache,
+    /// The training step's blocks of sequences (one thread a block).
+    blocks: SequenceBlocks,
     /// A training batch's proprioception, tactile maps, labels and mask (reused).
     batch: [Vec<f32>; 4],
     /// The episodes [`Dagger::collect_continuing`] left running.
@@ -362,7 +364,7 @@ impl Dagger {
             student,
             optimizer,
             buffer: Vec::new(),
-            cache: StudentCache::default(),
+            blocks: SequenceBlocks::default(),
             batch: Default::default(),
             in_flight: None,
             par,
@@ -617,24 +619,24 @@ impl Dagger {
             }
         }
         self.student.zero_grad();
-        self.student.forward(
+        let loss = self.blocks.accumulate_masked_mse(
+            &mut self.student,
             &proprio,
             &tactile,
+            &labels,
+            &mask,
             steps,
             b,
-            None,
-            &mut self.cache,
             self.par,
-        )?;
-        let (loss, grad) = masked_mse(self.cache.actions(), &labels, &mask, a);
+        );
         self.batch = [proprio, tactile, labels, mask];
+        let loss = loss?;
         if !loss.is_finite() {
             return Err(PolicyError::NonFinite {
                 what: "distillation loss",
                 iteration: self.optimizer.step as usize,
             });
         }
-        self.student.backward(&mut self.cache, &grad, self.par)?;
         self.optimizer.step(&mut self.student);
         Ok(loss)
     }
@@ -644,22 +646,12 @@ impl Dagger {
 /// elements, and its gradient.
 pub fn masked_mse(pred: &[f32], target: &[f32], mask: &[f32], width: usize) -> (f32, Vec<f32>) {
     let valid: f32 = mask.iter().sum::<f32>() * width as f32;
-    let mut grad = vec![0.0f32; pred.len()];
+    let mut grad = Vec::new();
+    let sum = masked_squared_error(pred, target, mask, width, valid, &mut grad);
     if valid == 0.0 {
         return (0.0, grad);
     }
-    let mut loss = 0.0f64;
-    for (r, &m) in mask.iter().enumerate() {
-        if m == 0.0 {
-            continue;
-        }
-        for k in r * width..(r + 1) * width {
-            let d = pred[k] - target[k];
-            loss += f64::from(d * d);
-            grad[k] = 2.0 * d / valid;
-        }
-    }
-    ((loss / f64::from(valid)) as f32, grad)
+    ((sum / f64::from(valid)) as f32, grad)
 }
 
 /// A task that needs memory: a cue (+1 or -1) appears in the tactile map at the first step of

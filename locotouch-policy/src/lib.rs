@@ -24,6 +24,7 @@
 mod actor_critic;
 pub mod checkpoint;
 mod dagger;
+mod data_parallel;
 mod distributions;
 mod env;
 mod error;
@@ -43,6 +44,7 @@ pub use dagger::{
     Collection, CueMemoryTask, CueOracle, Dagger, DaggerConfig, DaggerStats, DistillEnv,
     DistillObs, Episode, TactileFrames, Teacher, masked_mse,
 };
+pub use data_parallel::{SEQUENCES_PER_BLOCK, SequenceBlocks};
 pub use distributions::{GaussianHead, kl_divergence, standard_normal};
 pub use env::{Pendulum, StepBuffers, VecEnv};
 pub use error::{PolicyError, Result};

@@ -431,3 +431,83 @@ fn a_large_batch_backward_split_in_row_blocks_matches_the_whole_and_any_thread_c
         "rows do not interact: the input gradients are the same bits"
     );
 }
+
+#[test]
+fn blocks_of_sequences_give_the_whole_batch_gradient_on_any_thread_count() {
+    use locotouch_policy::{SEQUENCES_PER_BLOCK, SequenceBlocks, Threads, masked_mse};
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let cfg = small_student(Memory::Gru);
+    // Three blocks, the last one short; ragged sequences (padding masked out).
+    let (steps, b) = (6, 2 * SEQUENCES_PER_BLOCK + 1);
+    let rows = steps * b;
+    let proprio = rand_vec(rows * cfg.proprio_dim, &mut rng);
+    let tactile: Vec<f32> = (0..rows * cfg.tactile_dim())
+        .map(|_| if rng.random::<f32>() < 0.3 { 1.0 } else { 0.0 })
+        .collect();
+    let labels = rand_vec(rows * cfg.actions, &mut rng);
+    let mask: Vec<f32> = (0..rows)
+        .map(|r| if r / b < steps - r % b % 3 { 1.0 } else { 0.0 })
+        .collect();
+    assert!(mask.contains(&0.0));
+    // The whole batch at once.
+    let mut whole = Student::new(cfg.clone()).unwrap();
+    let mut cache = StudentCache::default();
+    whole.zero_grad();
+    whole
+        .forward(&proprio, &tactile, steps, b, None, &mut cache, Par::Seq)
+        .unwrap();
+    let (loss, g) = masked_mse(cache.actions(), &labels, &mask, cfg.actions);
+    whole.backward(&mut cache, &g, Par::Seq).unwrap();
+    let grads = |s: &Student| {
+        let mut v = Vec::new();
+        s.visit(&mut |p| v.extend_from_slice(&p.grad));
+        v
+    };
+    let expected = grads(&whole);
+    let run = |threads: Threads| {
+        let mut s = Student::new(cfg.clone()).unwrap();
+        let mut blocks = SequenceBlocks::default();
+        let mut out = None;
+        // Twice: the second call reuses the replicas (and starts them from zero gradients).
+        for _ in 0..2 {
+            s.zero_grad();
+            let l = blocks
+                .accumulate_masked_mse(
+                    &mut s,
+                    &proprio,
+                    &tactile,
+                    &labels,
+                    &mask,
+                    steps,
+                    b,
+                    threads.par(),
+                )
+                .unwrap();
+            out = Some((l, grads(&s)));
+        }
+        out.unwrap()
+    };
+    let (l1, g1) = run(Threads::Single);
+    assert!((l1 - loss).abs() <= 1e-6 * loss.abs(), "{l1} vs {loss}");
+    let scale = expected.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+    assert!(scale > 0.0);
+    for (i, (a, e)) in g1.iter().zip(&expected).enumerate() {
+        assert!((a - e).abs() <= 1e-5 * scale, "gradient {i}: {a} vs {e}");
+    }
+    for threads in [Threads::Count(2), Threads::Count(4), Threads::Count(8)] {
+        assert_eq!(run(threads), (l1, g1.clone()), "{threads:?}");
+    }
+    // A wrong length is refused.
+    let mut s = Student::new(cfg.clone()).unwrap();
+    let err = SequenceBlocks::default().accumulate_masked_mse(
+        &mut s,
+        &proprio[1..],
+        &tactile,
+        &labels,
+        &mask,
+        steps,
+        b,
+        Par::Seq,
+    );
+    assert!(err.is_err());
+}
