@@ -247,6 +247,8 @@ fn main() -> Result<(), Error> {
         );
     }
     let total = recipe.dagger.dagger_iterations + 1;
+    let first_this_run = runner.history.len();
+    let steps_before = runner.total_steps;
     // One iteration at a time: the checkpoint and the weights are written after each.
     while runner.iteration < total && deadline.is_none_or(|d| Instant::now() < d) {
         runner.learn_until(1, deadline)?;
@@ -265,5 +267,28 @@ fn main() -> Result<(), Error> {
         last.and_then(|l| l.get("collection_mse"))
             .unwrap_or(f64::NAN),
     );
+    // The distillation's cost per collected sample (an environment step with the teacher's
+    // label), this run's iterations: collecting it, and its share of the training epochs.
+    let logs = &runner.history[first_this_run.min(runner.history.len())..];
+    let samples = runner.total_steps.saturating_sub(steps_before) as f64;
+    if samples > 0.0 {
+        let seconds = |k: &str| logs.iter().map(|l| l.get(k).unwrap_or(0.0)).sum::<f64>();
+        let (collect_s, train_s) = (seconds("collect_s"), seconds("train_s"));
+        let trained: f64 = logs
+            .iter()
+            .map(|l| l.get("epochs").unwrap_or(0.0) * l.get("buffer_steps").unwrap_or(0.0))
+            .sum();
+        let ms = |s: f64| 1e3 * s / samples;
+        println!(
+            "ms per distillation sample ({} threads, {} iterations): {:.4} (collection {:.4}, \
+             training {:.4}; {:.1} us per trained step)",
+            args.threads,
+            logs.len(),
+            ms(collect_s + train_s),
+            ms(collect_s),
+            ms(train_s),
+            1e6 * train_s / trained.max(1.0),
+        );
+    }
     Ok(())
 }

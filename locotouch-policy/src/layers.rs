@@ -674,6 +674,26 @@ pub struct GruScratch {
     gi: Vec<f32>,
     gh: Vec<f32>,
     gates: GruStepCache,
+    /// `weight_hh` transposed (`[hidden, 3 hidden]`) for a sequence's recurrent products.
+    weight_hh_t: Vec<f32>,
+}
+
+/// Sequences at least this long get the recurrent weight transposed once for their steps.
+const TRANSPOSE_FROM_STEPS: usize = 4;
+
+/// `dst [cols, rows] = src [rows, cols]^T`, in tiles that stay in the L1 cache.
+fn transpose_into(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
+    const TILE: usize = 32;
+    dst.resize(rows * cols, 0.0);
+    for r0 in (0..rows).step_by(TILE) {
+        for c0 in (0..cols).step_by(TILE) {
+            for r in r0..(r0 + TILE).min(rows) {
+                for c in c0..(c0 + TILE).min(cols) {
+                    dst[c * rows + r] = src[r * cols + c];
+                }
+            }
+        }
+    }
 }
 
 /// The GRU cell's gates for `batch` rows of input and hidden projections `gi`, `gh`
@@ -859,6 +879,13 @@ impl Gru {
             par,
         );
         scratch.gh.resize(batch * g, 0.0);
+        // The recurrent product of a few rows streams the whole weight each step; stored
+        // `[hidden, 3 hidden]` it needs no repacking (same products, same bits: 2-3x faster at
+        // batch 4 on AVX-512).
+        let transposed = steps >= TRANSPOSE_FROM_STEPS;
+        if transposed {
+            transpose_into(&self.weight_hh.value, g, hd, &mut scratch.weight_hh_t);
+        }
         for (t, cache) in caches.iter_mut().enumerate().take(steps) {
             let (before, after) = hidden_all.split_at_mut(t * batch * hd);
             let prev: &[f32] = if t == 0 {
@@ -869,18 +896,33 @@ impl Gru {
             for row in scratch.gh.chunks_exact_mut(g) {
                 row.copy_from_slice(&self.bias_hh.value);
             }
-            gemm(
-                &mut scratch.gh,
-                batch,
-                g,
-                hd,
-                prev,
-                false,
-                &self.weight_hh.value,
-                true,
-                true,
-                par,
-            );
+            if transposed {
+                gemm(
+                    &mut scratch.gh,
+                    batch,
+                    g,
+                    hd,
+                    prev,
+                    false,
+                    &scratch.weight_hh_t,
+                    false,
+                    true,
+                    par,
+                );
+            } else {
+                gemm(
+                    &mut scratch.gh,
+                    batch,
+                    g,
+                    hd,
+                    prev,
+                    false,
+                    &self.weight_hh.value,
+                    true,
+                    true,
+                    par,
+                );
+            }
             cache.x.clear();
             cache.h.clear();
             cache.h.extend_from_slice(prev);
@@ -1159,6 +1201,59 @@ mod gru_tests {
     use super::*;
     use crate::param::Module;
     use rand::SeedableRng;
+
+    #[test]
+    fn the_sequence_forward_is_the_step_by_step_forward_to_the_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        // Wide enough for the products' SIMD kernels; long enough for the transposed weight
+        // (and one sequence too short for it).
+        let (inputs, hidden, batch) = (24, 80, 4);
+        let gru = Gru::new("g", inputs, hidden, &mut rng);
+        for steps in [TRANSPOSE_FROM_STEPS - 1, 9] {
+            let x: Vec<f32> = (0..steps * batch * inputs)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let h0: Vec<f32> = (0..batch * hidden)
+                .map(|_| rng.random_range(-0.5..0.5))
+                .collect();
+            let mut scratch = GruScratch::default();
+            let mut stepped = Vec::new();
+            let mut h = h0.clone();
+            for t in 0..steps {
+                let mut next = vec![0.0; batch * hidden];
+                let xt = &x[t * batch * inputs..(t + 1) * batch * inputs];
+                gru.step(xt, &h, batch, &mut next, &mut scratch, None, Par::Seq);
+                stepped.extend_from_slice(&next);
+                h = next;
+            }
+            let mut whole = vec![0.0f32; steps * batch * hidden];
+            let mut caches = vec![GruStepCache::default(); steps];
+            gru.sequence_forward(
+                &x,
+                &h0,
+                steps,
+                batch,
+                &mut whole,
+                &mut caches,
+                &mut GruScratch::default(),
+                Par::Seq,
+            );
+            assert_eq!(whole, stepped, "{steps} steps");
+        }
+    }
+
+    #[test]
+    fn transposing_in_tiles_is_a_transpose() {
+        let (rows, cols) = (37, 70);
+        let src: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
+        let mut dst = Vec::new();
+        transpose_into(&src, rows, cols, &mut dst);
+        for r in 0..rows {
+            for c in 0..cols {
+                assert_eq!(dst[c * rows + r], src[r * cols + c]);
+            }
+        }
+    }
 
     #[test]
     fn the_sequence_backward_is_the_step_by_step_backward() {
