@@ -882,10 +882,13 @@ impl Gru {
         // The recurrent product of a few rows streams the whole weight each step; stored
         // `[hidden, 3 hidden]` it needs no repacking (same products, same bits: 2-3x faster at
         // batch 4 on AVX-512).
-        let transposed = steps >= TRANSPOSE_FROM_STEPS;
-        if transposed {
-            transpose_into(&self.weight_hh.value, g, hd, &mut scratch.weight_hh_t);
-        }
+        let mut weight_hh_t = std::mem::take(&mut scratch.weight_hh_t);
+        let (weight_hh, trans_b): (&[f32], bool) = if steps >= TRANSPOSE_FROM_STEPS {
+            transpose_into(&self.weight_hh.value, g, hd, &mut weight_hh_t);
+            (&weight_hh_t, false)
+        } else {
+            (&self.weight_hh.value, true)
+        };
         for (t, cache) in caches.iter_mut().enumerate().take(steps) {
             let (before, after) = hidden_all.split_at_mut(t * batch * hd);
             let prev: &[f32] = if t == 0 {
@@ -896,33 +899,18 @@ impl Gru {
             for row in scratch.gh.chunks_exact_mut(g) {
                 row.copy_from_slice(&self.bias_hh.value);
             }
-            if transposed {
-                gemm(
-                    &mut scratch.gh,
-                    batch,
-                    g,
-                    hd,
-                    prev,
-                    false,
-                    &scratch.weight_hh_t,
-                    false,
-                    true,
-                    par,
-                );
-            } else {
-                gemm(
-                    &mut scratch.gh,
-                    batch,
-                    g,
-                    hd,
-                    prev,
-                    false,
-                    &self.weight_hh.value,
-                    true,
-                    true,
-                    par,
-                );
-            }
+            gemm(
+                &mut scratch.gh,
+                batch,
+                g,
+                hd,
+                prev,
+                false,
+                weight_hh,
+                trans_b,
+                true,
+                par,
+            );
             cache.x.clear();
             cache.h.clear();
             cache.h.extend_from_slice(prev);
@@ -936,6 +924,7 @@ impl Gru {
                 cache,
             );
         }
+        scratch.weight_hh_t = weight_hh_t;
     }
 
     /// Backward of one step: given `dh_new`, accumulates parameter gradients, writes `dx`
