@@ -25,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::actor_critic::ActorCritic;
-use crate::data_parallel::{SequenceBlocks, masked_squared_error};
+use crate::data_parallel::{SequenceBlocks, masked_squared_error, mean_squared_error};
 use crate::error::{PolicyError, Result, check_len};
 use crate::optim::{Adam, AdamConfig};
 use crate::param::Module;
@@ -648,10 +648,7 @@ pub fn masked_mse(pred: &[f32], target: &[f32], mask: &[f32], width: usize) -> (
     let valid: f32 = mask.iter().sum::<f32>() * width as f32;
     let mut grad = Vec::new();
     let sum = masked_squared_error(pred, target, mask, width, valid, &mut grad);
-    if valid == 0.0 {
-        return (0.0, grad);
-    }
-    ((sum / f64::from(valid)) as f32, grad)
+    (mean_squared_error(sum, valid), grad)
 }
 
 /// A task that needs memory: a cue (+1 or -1) appears in the tactile map at the first step of

@@ -110,7 +110,7 @@ impl SequenceBlocks {
         };
         if count == 1 {
             run(0, &mut self.blocks[0], student, par)?;
-            return Ok(loss(self.blocks[0].squared_error, valid));
+            return Ok(mean_squared_error(self.blocks[0].squared_error, valid));
         }
         // Replicas take the student's configuration and values, and start from zero gradients.
         self.replicas.retain(|r| r.config == student.config);
@@ -166,11 +166,12 @@ impl SequenceBlocks {
                 k += n;
             });
         }
-        Ok(loss(squared_error, valid))
+        Ok(mean_squared_error(squared_error, valid))
     }
 }
 
-fn loss(squared_error: f64, valid: f32) -> f32 {
+/// The mean of a sum of squared errors over `valid` elements (0 when there are none).
+pub(crate) fn mean_squared_error(squared_error: f64, valid: f32) -> f32 {
     if valid == 0.0 {
         0.0
     } else {

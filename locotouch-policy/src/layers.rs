@@ -54,6 +54,14 @@ fn expm1_nonpositive(x: f32) -> f32 {
     scale * p + (scale - 1.0)
 }
 
+/// ELU with alpha = 1 on [`expm1_nonpositive`] (vectorises); NaN takes the `x` branch, so it
+/// propagates.
+#[inline(always)]
+fn elu(x: f32) -> f32 {
+    let e = expm1_nonpositive(x);
+    if x <= 0.0 { e } else { x }
+}
+
 /// `exp(x)` on [`exp_parts`], the input clamped to [-87, 88] so that the result is never 0 or
 /// infinite (relative error below 3e-7 there; NaN propagates).
 #[inline(always)]
@@ -83,13 +91,7 @@ impl Activation {
             // polynomial vectorises, 16 lanes at a time where AVX-512 is available.
             Activation::Elu => pulp::Arch::new().dispatch(
                 #[inline(always)]
-                || {
-                    y.iter_mut().zip(x).for_each(|(y, &x)| {
-                        let e = expm1_nonpositive(x);
-                        // NaN takes the `x` branch, so it propagates.
-                        *y = if x <= 0.0 { e } else { x };
-                    })
-                },
+                || y.iter_mut().zip(x).for_each(|(y, &x)| *y = elu(x)),
             ),
             Activation::Relu => y.iter_mut().zip(x).for_each(|(y, &x)| *y = x.max(0.0)),
             Activation::Identity => y.copy_from_slice(x),
@@ -102,12 +104,7 @@ impl Activation {
         match self {
             Activation::Elu => pulp::Arch::new().dispatch(
                 #[inline(always)]
-                || {
-                    x.iter_mut().for_each(|x| {
-                        let e = expm1_nonpositive(*x);
-                        *x = if *x <= 0.0 { e } else { *x };
-                    })
-                },
+                || x.iter_mut().for_each(|x| *x = elu(*x)),
             ),
             Activation::Relu => x.iter_mut().for_each(|x| *x = x.max(0.0)),
             Activation::Identity => {}
@@ -124,11 +121,9 @@ impl Activation {
                 #[inline(always)]
                 || {
                     for row in rows {
-                        row.iter_mut().zip(bias).for_each(|(x, &b)| {
-                            let z = *x + b;
-                            let e = expm1_nonpositive(z);
-                            *x = if z <= 0.0 { e } else { z };
-                        })
+                        row.iter_mut()
+                            .zip(bias)
+                            .for_each(|(x, &b)| *x = elu(*x + b))
                     }
                 },
             ),
