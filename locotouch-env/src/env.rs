@@ -1254,11 +1254,11 @@ impl TransportEnv {
         limb_max.clear();
         let mut hip_max = 0.0f32;
         let mut trunk_max = 0.0f32;
-        let mut dq_before = self.world.robot_state().dq;
+        let mut dq_before = self.world.joint_velocities();
         for _ in 0..self.config.decimation {
             self.world.step(&self.targets)?;
             self.read_contacts_and_skin()?;
-            let dq = self.world.robot_state().dq;
+            let dq = self.world.joint_velocities();
             for ((a, now), before) in self.ddq.iter_mut().zip(&dq).zip(&dq_before) {
                 *a = (now - before) / dt;
             }

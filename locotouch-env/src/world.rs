@@ -1135,9 +1135,26 @@ impl World {
         let q = centre + (q - centre + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
             - std::f32::consts::PI;
         let axis = f1.rotation * Vector::X;
-        let dq =
-            (self.state.bodies[j.child].angvel() - self.state.bodies[j.parent].angvel()).dot(axis);
-        (q, dq, axis)
+        (q, self.joint_rate(j, axis), axis)
+    }
+
+    /// A joint's velocity, rad/s: the child's angular velocity relative to the parent's about
+    /// the joint's world `axis`.
+    fn joint_rate(&self, j: &JointInfo, axis: Vector) -> f32 {
+        (self.state.bodies[j.child].angvel() - self.state.bodies[j.parent].angvel()).dot(axis)
+    }
+
+    /// The joint velocities, rad/s, in the order of [`RobotState::dq`] and to the bit the
+    /// same, without the joint angles and the base state (the environment reads them every
+    /// physics step).
+    pub fn joint_velocities(&self) -> [f32; NUM_JOINTS] {
+        std::array::from_fn(|k| {
+            let j = &self.joints[k];
+            // The rotation of `position * frame1`, the joint frame `joint_state` reads.
+            let axis =
+                (self.state.bodies[j.parent].position().rotation * j.frame1.rotation) * Vector::X;
+            self.joint_rate(j, axis)
+        })
     }
 
     /// The PD torque for one joint under the configured motor model.
