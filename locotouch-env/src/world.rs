@@ -1701,6 +1701,20 @@ mod tests {
     }
 
     #[test]
+    fn joint_velocities_are_the_robot_states_to_the_bit() {
+        let mut w = World::go1(PhysicsConfig::default()).unwrap();
+        let q = crate::default_joint_pos();
+        for s in 0..300 {
+            let t: [f32; NUM_JOINTS] =
+                std::array::from_fn(|j| q[j] + 0.5 * (0.05 * s as f32 + j as f32).sin());
+            w.step(&t).unwrap();
+            let dq = w.robot_state().dq;
+            assert!(dq.iter().any(|v| v.abs() > 0.1), "step {s}: {dq:?}");
+            assert_eq!(w.joint_velocities().map(f32::to_bits), dq.map(f32::to_bits));
+        }
+    }
+
+    #[test]
     fn without_self_collisions_no_two_robot_links_pair() {
         let config = PhysicsConfig {
             self_collisions: false,
