@@ -258,6 +258,20 @@ fn main() -> Result<(), Error> {
         );
     }
     if samples > 0.0 {
+        // The update's matrix products against the machine's GEMM peak (`bench_nets`'
+        // `gemm_2048_gflops`): the physical limit of the update's share.
+        let ppo = &runner.algorithm.ppo;
+        let per_pass = ppo.policy.update_flops_per_sample();
+        let epochs = ppo.config.epochs as f64;
+        if update_s > 0.0 {
+            println!(
+                "update: {:.2} MFLOP per sample and epoch ({} epochs: {:.1} MFLOP per sample), {:.1} GFLOP/s",
+                per_pass / 1e6,
+                ppo.config.epochs,
+                epochs * per_pass / 1e6,
+                epochs * per_pass * samples / update_s / 1e9
+            );
+        }
         let ms = |s: f64| 1e3 * s / samples;
         println!(
             "ms per training sample ({} threads, {} iterations): {:.4} (environment {:.4}, inference {:.4}, update {:.4}, other {:.4})",

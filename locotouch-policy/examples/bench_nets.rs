@@ -129,22 +129,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ppo.update(&r, &mut shuffle, par).expect("update");
         });
         println!("ppo_update_b4096 {us:.1}");
-        // Its multiply-adds: actor and critic forward, and backward (weights, and inputs but the
-        // first layer's).
-        let flops = |dims: &[usize], rows: usize| -> f64 {
-            let macs: usize = dims.windows(2).map(|w| w[0] * w[1]).sum();
-            let first_dx = dims[0] * dims[1];
-            2.0 * rows as f64 * (3 * macs - first_dx) as f64
-        };
-        let ac = ActorCriticConfig::default();
-        let dims = |input: usize, hidden: &[usize], out: usize| {
-            std::iter::once(input)
-                .chain(hidden.iter().copied())
-                .chain(std::iter::once(out))
-                .collect::<Vec<_>>()
-        };
-        let update_flops = flops(&dims(ac.obs_dim, &ac.actor_hidden, ac.actions), n)
-            + flops(&dims(ac.critic_obs_dim, &ac.critic_hidden, 1), n);
+        // The products' operations: actor and critic forward, and backward (weights, and inputs
+        // but the first layer's).
+        let update_flops = ppo.policy.update_flops_per_sample() * n as f64;
         let gflops = update_flops / us / 1e3;
         match peak_gflops {
             Some(peak) => println!(

@@ -112,6 +112,13 @@ pub struct ActorCritic {
 }
 
 impl ActorCritic {
+    /// Floating-point operations of the matrix products one PPO pass over one sample costs:
+    /// the actor's and the critic's [`Mlp::training_flops_per_row`]. An update costs this
+    /// times the samples times the epochs.
+    pub fn update_flops_per_sample(&self) -> f64 {
+        self.actor.training_flops_per_row() + self.critic.training_flops_per_row()
+    }
+
     /// Builds and initialises the networks from `config.seed`.
     pub fn new(config: ActorCriticConfig) -> Result<Self> {
         let config = config.validated()?;

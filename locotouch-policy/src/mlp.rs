@@ -94,6 +94,17 @@ impl Mlp {
         self.layers.last().map_or(0, Linear::outputs)
     }
 
+    /// Floating-point operations of one training pass per row: the forward pass and the
+    /// backward pass (every layer's weight gradient, and every layer's input gradient but the
+    /// first's, which [`Mlp::backward`] does not compute), two per multiply-add. Bias,
+    /// activation and optimizer work are left out: this is the matrix products' count, the
+    /// one to set against a GEMM peak.
+    pub fn training_flops_per_row(&self) -> f64 {
+        let macs: usize = self.layers.iter().map(|l| l.inputs() * l.outputs()).sum();
+        let first_input_grad = self.layers.first().map_or(0, |l| l.inputs() * l.outputs());
+        2.0 * (3 * macs - first_input_grad) as f64
+    }
+
     /// Forward for `batch` rows of `x`, keeping what [`Mlp::backward`] needs; the output is
     /// `cache.output()`.
     pub fn forward<'c>(
@@ -359,5 +370,26 @@ impl Module for Mlp {
     }
     fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param)) {
         self.layers.iter_mut().for_each(|l| l.visit_mut(f));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn a_training_pass_counts_three_products_a_layer_but_the_first_layers_input_gradient() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mlp = Mlp::new(
+            "m",
+            &[3, 4, 2],
+            Activation::Elu,
+            Activation::Identity,
+            &mut rng,
+        );
+        // Multiply-adds 3*4 + 4*2 = 20: forward 20, weight gradients 20, input gradients 8.
+        assert_eq!(mlp.training_flops_per_row(), 2.0 * 48.0);
     }
 }
