@@ -12,31 +12,18 @@
 
 use std::time::Instant;
 
-use locotouch_env::{BatchEnv, EnvConfig};
+use locotouch_env::BatchEnv;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod common;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let num = |i: usize, default: usize| -> Result<usize, String> {
-        args.get(i).map_or(Ok(default), |a| {
-            a.parse()
-                .map_err(|_| format!("argument {}: {a:?} is not a count", i + 1))
-        })
-    };
+    let num = |i: usize, default: usize| common::count(&args, i, default);
     let (n, steps, threads) = (num(0, 256)?, num(1, 100)?, num(2, 2)?);
     let config_name = args.get(3).map_or("teacher", String::as_str);
-    let config = match config_name {
-        "teacher" => EnvConfig::teacher(),
-        "student" => EnvConfig::student_of(&EnvConfig::teacher()),
-        "locomotion" => EnvConfig::locomotion_only(),
-        other => {
-            return Err(format!(
-                "unknown configuration {other:?} (teacher, student or locomotion)"
-            )
-            .into());
-        }
-    };
+    let config = common::config(&args, 3)?;
     let random = match args.get(4).map_or("standing", String::as_str) {
         "standing" => false,
         "random" => true,

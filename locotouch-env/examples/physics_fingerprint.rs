@@ -10,9 +10,11 @@
 //! `env_throughput`). Prints how many episodes ended, then `fingerprint <16 hex digits>` as its
 //! last line.
 
-use locotouch_env::{BatchEnv, EnvConfig};
+use locotouch_env::BatchEnv;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+mod common;
 
 /// FNV-1a over 32-bit words.
 struct Fnv(u64);
@@ -33,24 +35,9 @@ impl Fnv {
 
 fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let num = |i: usize, default: usize| -> Result<usize, String> {
-        args.get(i).map_or(Ok(default), |a| {
-            a.parse()
-                .map_err(|_| format!("argument {}: {a:?} is not a count", i + 1))
-        })
-    };
+    let num = |i: usize, default: usize| common::count(&args, i, default);
     let (n, steps, threads) = (num(0, 8)?, num(1, 1000)?, num(2, 1)?);
-    let config = match args.get(3).map_or("teacher", String::as_str) {
-        "teacher" => EnvConfig::teacher(),
-        "student" => EnvConfig::student_of(&EnvConfig::teacher()),
-        "locomotion" => EnvConfig::locomotion_only(),
-        other => {
-            return Err(format!(
-                "unknown configuration {other:?} (teacher, student or locomotion)"
-            )
-            .into());
-        }
-    };
+    let config = common::config(&args, 3)?;
     let amplitude: f32 = match args.get(4) {
         Some(a) => a
             .parse()
