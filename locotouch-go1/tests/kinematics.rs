@@ -2,7 +2,7 @@
 
 use locotouch_env::world::{PhysicsConfig, World};
 use locotouch_gait::Leg;
-use locotouch_go1::kinematics::{feet_in_base, joints_for_feet};
+use locotouch_go1::kinematics::{CALF_LENGTH_M, THIGH_LENGTH_M, feet_in_base, joints_for_feet};
 use proptest::prelude::*;
 
 proptest! {
@@ -30,9 +30,19 @@ proptest! {
                     "{leg}: ours {:?}, the world's {p_b:?}", ours[leg.index()]);
             }
         }
+        // The inverse is defined for a foot below the hip (`joints_for_foot`); within 5 cm of
+        // the hip's level in the thigh's plane the hip angle is ill-conditioned (as in the
+        // inverse's own test), so the round trip is checked on the legs below that.
         let back = joints_for_feet(&ours);
-        for k in 0..12 {
-            prop_assert!((back[k] - q[k]).abs() < 1e-3, "joint {k}: {} -> {}", q[k], back[k]);
+        for leg in 0..4 {
+            let below_hip_m = THIGH_LENGTH_M * thighs[leg].cos()
+                + CALF_LENGTH_M * (thighs[leg] + calves[leg]).cos();
+            if below_hip_m <= 0.05 {
+                continue;
+            }
+            for k in 3 * leg..3 * leg + 3 {
+                prop_assert!((back[k] - q[k]).abs() < 1e-3, "joint {k}: {} -> {}", q[k], back[k]);
+            }
         }
     }
 }
