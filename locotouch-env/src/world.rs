@@ -167,7 +167,7 @@ pub struct PhysicsConfig {
     pub contact_prediction_m: f32,
     /// Contact prediction distance between two of the robot's links, m (at most
     /// `contact_prediction_m`). Default 0.005: the links rarely touch, and at 0.02 the thighs,
-    /// which pass 1.5 cm from the back cover's sides, kept about 25 link pairs in the narrow
+    /// which pass about 2 cm from the back cover's sides, kept about 25 link pairs in the narrow
     /// phase and their speculative contacts in the solver every step (a quarter of the step).
     /// The object's pair with the ground gets `2 contact_prediction_m - self_contact_prediction_m`.
     pub self_contact_prediction_m: f32,
@@ -1670,16 +1670,24 @@ mod tests {
 
     #[test]
     fn link_pairs_predict_contacts_over_their_own_distance_and_ground_pairs_over_theirs() {
-        // At 2 cm the thighs, 1.5 cm from the back cover's sides, hold (speculative) points.
+        // At 3 cm the front thighs, 2.2 cm from the back cover's sides when standing, hold
+        // (speculative) points; at the default 0.5 cm no link pair does. (At 2 cm they are at
+        // the edge: whether GJK's points of a capsule 2.16 cm from a box survive depends on
+        // the last bits of the pose.)
         let wide = PhysicsConfig {
-            self_contact_prediction_m: 0.02,
+            self_contact_prediction_m: 0.03,
+            contact_prediction_m: 0.03,
+            ..PhysicsConfig::default()
+        };
+        let narrow = PhysicsConfig {
+            contact_prediction_m: 0.03,
             ..PhysicsConfig::default()
         };
         let (links_wide, ground_wide) = pairs_with_points(wide);
-        let (links, ground) = pairs_with_points(PhysicsConfig::default());
+        let (links, ground) = pairs_with_points(narrow);
         assert!(
             links_wide >= 2,
-            "{links_wide} link pairs with points at 2 cm"
+            "{links_wide} link pairs with points at 3 cm"
         );
         assert_eq!(links, 0, "{links} link pairs with points at 0.5 cm");
         // The ground's pairs keep `contact_prediction_m` whatever the links' distance.

@@ -36,18 +36,38 @@ fn no_dynamics_effect_is_named_when_none_is_hidden() {
     }
 }
 
+/// The diagnoses of `truth`'s recordings of `seconds` with each of `seeds`, run side by side.
+fn run_seeds(truth: &DynamicsModel, seeds: &[u64], seconds: f64) -> Vec<DynamicsDiagnosis> {
+    std::thread::scope(|scope| {
+        let runs: Vec<_> = seeds
+            .iter()
+            .map(|&seed| scope.spawn(move || run_for(truth, seed, seconds)))
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    })
+}
+
+// The detection of a hidden effect is statistical: the recording's noise and its trajectory
+// (which the last bits of the physics change, as any change to the solver does) decide the
+// marginal cases. The two tests below check it over five recordings each; measured over
+// recordings 1-10: the 20 ms latency named first every time, as 20 ms in 9 or 10 of them
+// (15 ms, one physics step short, or a remaining gap flagged, in the last); the 8 mm
+// compliance named first in 8 of 10, within 2 mm in 6 or 7.
+
 #[test]
 fn a_hidden_actuator_latency_is_named_with_its_value() {
     let truth = DynamicsModel::default().with(&DynamicsEffect::ActuatorLatency { seconds: 0.02 });
-    let d = run(&truth, 3);
-    assert_eq!(
-        names(&d).first(),
-        Some(&"actuator_latency"),
-        "{}",
-        d.verdict
-    );
-    assert_eq!(d.model.actuator_latency_s, 0.02, "{}", d.verdict);
-    assert!(d.gap_after < 0.5 * d.gap_before, "{}", d.verdict);
+    let runs = run_seeds(&truth, &[1, 2, 3, 4, 5], 6.0);
+    for d in &runs {
+        assert_eq!(names(d).first(), Some(&"actuator_latency"), "{}", d.verdict);
+        assert!(d.gap_after < 0.5 * d.gap_before, "{}", d.verdict);
+    }
+    let exact = runs
+        .iter()
+        .filter(|d| d.model.actuator_latency_s == 0.02)
+        .count();
+    let verdicts: Vec<&str> = runs.iter().map(|d| d.verdict.as_str()).collect();
+    assert!(exact >= 4, "20 ms in {exact} of 5: {verdicts:#?}");
 }
 
 #[test]
@@ -69,12 +89,26 @@ fn compliant_feet_are_named_as_foot_compliance() {
     });
     // 12 s: with the rotors' inertia in the model, 8 mm of compliance is within the floor of
     // 6 s of stepping (the rotor model's first step after each reset is an equilibrium guess).
-    let d = run_for(&truth, 5, 12.0);
-    assert_eq!(names(&d).first(), Some(&"foot_compliance"), "{}", d.verdict);
+    let runs = run_seeds(&truth, &[1, 2, 3, 4, 5], 12.0);
+    for d in &runs {
+        let first = names(d).first().copied();
+        assert!(
+            first.is_none() || first == Some("foot_compliance"),
+            "{}",
+            d.verdict
+        );
+    }
+    let found = runs
+        .iter()
+        .filter(|d| {
+            names(d).first() == Some(&"foot_compliance")
+                && (d.model.foot_radius_offset_m - 0.008).abs() <= 0.0021
+        })
+        .count();
+    let verdicts: Vec<&str> = runs.iter().map(|d| d.verdict.as_str()).collect();
     assert!(
-        (d.model.foot_radius_offset_m - 0.008).abs() <= 0.0021,
-        "{}",
-        d.verdict
+        found >= 3,
+        "named within 2 mm in {found} of 5: {verdicts:#?}"
     );
 }
 

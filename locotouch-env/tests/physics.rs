@@ -137,12 +137,14 @@ fn a_box_resting_on_the_back_stays_put() {
     assert!(moved < 0.003, "the box moved {moved} m on the back in 3 s");
 }
 
-#[test]
-fn joint_and_torque_limits_hold_and_no_nan_after_1e5_random_action_steps() {
+/// The worst joint-range overshoot (rad) of 100,000 physics steps of uniformly random actions in
+/// [-4, 4] (targets up to 1 rad past the range; falls, impacts and resets), checking the torque
+/// limits and finiteness at every control step.
+fn worst_overshoot_under_random_actions(action_seed: u64) -> f32 {
     let mut env = TransportEnv::new(EnvConfig::default(), 3).unwrap();
     let limits = env.world().torque_limits();
     let ranges = env.world().joint_ranges();
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut rng = ChaCha8Rng::seed_from_u64(action_seed);
     let mut worst_range = 0.0f32;
     let policy_steps = 100_000 / 4;
     for _ in 0..policy_steps {
@@ -165,11 +167,33 @@ fn joint_and_torque_limits_hold_and_no_nan_after_1e5_random_action_steps() {
         }
     }
     assert!(env.world().is_finite());
-    // Limits are constraints solved with the rest: under these extreme actions (targets up to 1 rad
-    // past the range, falls and impacts) the worst overshoot measured is 0.14 rad.
+    worst_range
+}
+
+#[test]
+fn joint_and_torque_limits_hold_and_no_nan_after_1e5_random_action_steps() {
+    // Limits are constraints solved with the rest, so under these extreme actions a joint
+    // overshoots its range at impacts, by an amount that depends on the order in which the
+    // solver visits the joints and on the trajectory, which is chaotic: over action seeds 1-9
+    // the worst overshoot measured 0.16-0.25 rad (median 0.18), with the joints solved in
+    // rapier's first-fit color order. A solve order that let the hips overshoot by 0.32-0.50
+    // (a recoloring tried for speed) fails both bounds on every seed.
+    let mut worst: Vec<f32> = std::thread::scope(|scope| {
+        let runs: Vec<_> = (1..=5u64)
+            .map(|seed| scope.spawn(move || worst_overshoot_under_random_actions(seed)))
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    worst.sort_by(f32::total_cmp);
     assert!(
-        worst_range < 0.2,
-        "a joint left its range by {worst_range} rad"
+        worst[2] < 0.22,
+        "median worst overshoot {} rad ({worst:?})",
+        worst[2]
+    );
+    assert!(
+        worst[4] < 0.3,
+        "a joint left its range by {} rad ({worst:?})",
+        worst[4]
     );
 }
 

@@ -465,7 +465,8 @@ impl Default for DynamicsDiagnosisConfig {
 /// The engine-level parameters the dynamics tier fitted before diagnosing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DynamicsCalibration {
-    /// The fitted foot friction coefficient.
+    /// The fitted foot friction coefficient: the grid's best on the fit segments when it lowers
+    /// the held-out gap significantly (as an effect must), else the final model's own.
     pub foot_friction: f64,
     /// The baseline's.
     pub nominal_foot_friction: f64,
@@ -670,13 +671,23 @@ pub fn diagnose_dynamics(
                 Ok((mu, mean(&errors(&m, &dyn_f, &fit, h)?)))
             })
             .collect::<Result<Vec<_>>>()?;
-        let mu = scored
+        let best = scored
             .iter()
             .copied()
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map_or(nominal, |(mu, _)| mu);
-        model = model.with(&DynamicsEffect::FootFriction { coefficient: mu });
-        cur_hold = errors(&model, &dyn_f, &hold, h)?;
+        // Accepted like an effect: fitted on the fit segments, kept only when it lowers the
+        // held-out gap significantly (a friction that merely fits the fit segments' noise
+        // would otherwise be reported, and could raise the held-out gap).
+        let calibrated = model.with(&DynamicsEffect::FootFriction { coefficient: best });
+        let calibrated_hold = errors(&calibrated, &dyn_f, &hold, h)?;
+        let mu = if best != model.foot_friction && significant_gain(&cur_hold, &calibrated_hold) {
+            model = calibrated;
+            cur_hold = calibrated_hold;
+            best
+        } else {
+            model.foot_friction
+        };
         let calibrated_only = baseline.with(&DynamicsEffect::FootFriction { coefficient: mu });
         Some(DynamicsCalibration {
             foot_friction: mu,
