@@ -123,3 +123,30 @@ fn separated_pairs_skipped_by_the_narrow_phase_still_find_every_contact_in_reach
         "{near_steps} near, {far_steps} far"
     );
 }
+
+#[test]
+fn a_cylinders_broad_phase_box_is_parrys_support_map_box_to_rounding() {
+    // The patched rapier bounds a cylinder in closed form (`shape_aabb`) instead of parry's six
+    // support queries: the same box, whatever the pose.
+    let shape = SharedShape::cylinder(0.11, 0.035);
+    for i in 0..200u32 {
+        let t = i as f32 * 0.37;
+        let collider = ColliderBuilder::new(shape.clone())
+            .position(Pose::from_parts(
+                Vector::new(0.3 * t.sin(), -0.2 + 0.01 * t, 0.1 * t.cos()),
+                Rotation::from_scaled_axis(Vector::new(
+                    1.3 * (0.7 * t).sin(),
+                    2.1 * (0.3 * t).cos(),
+                    0.9 * (1.1 * t).sin(),
+                )),
+            ))
+            .build();
+        let ours = collider.compute_aabb();
+        let parry = collider.shape().compute_aabb(collider.position());
+        let err = (ours.mins - parry.mins)
+            .abs()
+            .max((ours.maxs - parry.maxs).abs())
+            .max_element();
+        assert!(err < 1e-6, "pose {i}: {ours:?} against {parry:?}");
+    }
+}
