@@ -679,15 +679,16 @@ pub fn diagnose_dynamics(
         // Accepted like an effect: fitted on the fit segments, kept only when it lowers the
         // held-out gap significantly (a friction that merely fits the fit segments' noise
         // would otherwise be reported, and could raise the held-out gap).
-        let calibrated = model.with(&DynamicsEffect::FootFriction { coefficient: best });
-        let calibrated_hold = errors(&calibrated, &dyn_f, &hold, h)?;
-        let mu = if best != model.foot_friction && significant_gain(&cur_hold, &calibrated_hold) {
-            model = calibrated;
-            cur_hold = calibrated_hold;
-            best
-        } else {
-            model.foot_friction
-        };
+        let mut mu = model.foot_friction;
+        if best != mu {
+            let calibrated = model.with(&DynamicsEffect::FootFriction { coefficient: best });
+            let calibrated_hold = errors(&calibrated, &dyn_f, &hold, h)?;
+            if significant_gain(&cur_hold, &calibrated_hold) {
+                model = calibrated;
+                cur_hold = calibrated_hold;
+                mu = best;
+            }
+        }
         let calibrated_only = baseline.with(&DynamicsEffect::FootFriction { coefficient: mu });
         Some(DynamicsCalibration {
             foot_friction: mu,
