@@ -171,6 +171,15 @@ pub struct PhysicsConfig {
     /// phase and their speculative contacts in the solver every step (a quarter of the step).
     /// The object's pair with the ground gets `2 contact_prediction_m - self_contact_prediction_m`.
     pub self_contact_prediction_m: f32,
+    /// Continuous collision detection: rapier sweeps every body that moves more than half its
+    /// thinnest extent in a step against the fixed colliders (here the ground) and stops it at
+    /// the impact. Default false, as the authors' simulator (IsaacLab's `PhysxCfg.enable_ccd`
+    /// is false, LocoTouch leaves it so, and PhysX's GPU pipeline has no CCD): the ground is a
+    /// half-space, which nothing tunnels through, and the contact prediction
+    /// (`contact_prediction_m`) meets a fast foot before it lands. Under a freshly initialised
+    /// policy's actions about 12 of the 13 bodies counted as fast at every step, and their
+    /// sweeps were a tenth of the physics step.
+    pub continuous_collision: bool,
 }
 
 impl PhysicsConfig {
@@ -200,6 +209,7 @@ impl Default for PhysicsConfig {
             armature_kg_m2: [0.0; 3],
             contact_prediction_m: 0.02,
             self_contact_prediction_m: 0.005,
+            continuous_collision: false,
         }
     }
 }
@@ -802,6 +812,9 @@ impl World {
             ..IntegrationParameters::default()
         };
         params.num_solver_iterations = config.solver_iterations;
+        if !config.continuous_collision {
+            params.max_ccd_substeps = 0;
+        }
         // Recycled contact pairs keep their points while the pair moves less than 5 cm: stale
         // skin contacts and foot touchdowns (measured: the skin read 0.4 N of a 16 N object, and
         // impacts overshot the joint limits by 0.5 rad).

@@ -69,6 +69,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("gemm_2048_gflops {gflops:.1}");
         peak_gflops = Some(gflops);
     }
+    // The weight gradient of the teacher's first layer (348 -> 512) over one backward block
+    // of 1,024 rows, in the two layouts the product can write (`[out, in]`, the weight's, and
+    // its transpose `[in, out]`, which the backward pass uses when the input width is not a
+    // multiple of 8: see `Linear::block_grad_transposed`).
+    if want("weight_grad") {
+        let (i, o, k) = (348, 512, 1024);
+        let x: Vec<f32> = (0..k * i).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let dy: Vec<f32> = (0..k * o).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut dw = vec![0.0f32; o * i];
+        let us = median_us(reps(50.0), || {
+            locotouch_policy::gemm(&mut dw, o, i, k, &dy, true, &x, false, false, par)
+        });
+        println!("weight_grad_348x512_k1024_out_in {us:.1}");
+        let us = median_us(reps(50.0), || {
+            locotouch_policy::gemm(&mut dw, i, o, k, &x, true, &dy, false, false, par)
+        });
+        println!("weight_grad_348x512_k1024_in_out {us:.1}");
+    }
     let mut teacher = ActorCritic::new(ActorCriticConfig::default())?;
     let obs1: Vec<f32> = (0..348).map(|_| rng.random_range(-1.0..1.0)).collect();
     let mut out1 = vec![0.0f32; 12];

@@ -291,6 +291,7 @@ impl Linear {
         let (i, o) = (self.inputs(), self.outputs());
         let grads = LinearGrads {
             weight: &mut self.weight.grad,
+            weight_transposed: false,
             bias: &mut self.bias.grad,
             accumulate: true,
         };
@@ -298,7 +299,8 @@ impl Linear {
     }
 
     /// Like [`Linear::backward`] for a block of rows, the parameter gradients written (not
-    /// accumulated) into `dw` (`[out, in]`) and `db` (`[out]`).
+    /// accumulated) into `dw` and `db` (`[out]`); `dw` is `[out, in]`, or `[in, out]` (the
+    /// transpose) where [`Linear::block_grad_transposed`] says so.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn backward_rows_into(
         &self,
@@ -313,22 +315,56 @@ impl Linear {
         let (i, o) = (self.inputs(), self.outputs());
         let grads = LinearGrads {
             weight: dw,
+            weight_transposed: self.block_grad_transposed(),
             bias: db,
             accumulate: false,
         };
         linear_backward(&self.weight.value, i, o, x, dy, rows, grads, dx, par);
     }
+
+    /// Whether [`Linear::backward_rows_into`] writes the weight gradient transposed
+    /// (`[in, out]`): when the input width is not a multiple of 8 floats and the output width
+    /// is. faer's kernels run along the product's contiguous dimension in 8-float vectors, and
+    /// `[out, in]` makes that the misaligned input width: on one Zen 2 core, over 1,024 rows,
+    /// the transposed product runs at 86 GFLOP/s against 62 for the locomotion policy's first
+    /// layer (270 -> 512) and 80 against 56 for 283 -> 512 (`bench_nets --only weight_grad`
+    /// times the teacher's 348 -> 512). Both layouts sum each element over the rows in the same
+    /// order (faer's kernels run the depth in the same 512-row panels): the same bits.
+    pub(crate) fn block_grad_transposed(&self) -> bool {
+        !self.inputs().is_multiple_of(8) && self.outputs().is_multiple_of(8)
+    }
+}
+
+/// `g [rows, cols] += t^T` for `t` `[cols, rows]`, in tiles that keep both sides in cache.
+pub(crate) fn add_transposed(g: &mut [f32], t: &[f32], rows: usize, cols: usize) {
+    const TILE: usize = 16;
+    debug_assert_eq!(g.len(), rows * cols);
+    debug_assert_eq!(t.len(), rows * cols);
+    for r0 in (0..rows).step_by(TILE) {
+        for c0 in (0..cols).step_by(TILE) {
+            let c1 = (c0 + TILE).min(cols);
+            for r in r0..(r0 + TILE).min(rows) {
+                let row = &mut g[r * cols + c0..r * cols + c1];
+                for (c, v) in (c0..c1).zip(row) {
+                    *v += t[c * rows + r];
+                }
+            }
+        }
+    }
 }
 
 /// Where a linear layer's parameter gradients go.
 struct LinearGrads<'a> {
+    /// `[out, in]`, or `[in, out]` with `weight_transposed`.
     weight: &'a mut [f32],
+    weight_transposed: bool,
     bias: &'a mut [f32],
     /// Add to them (`true`) or overwrite them.
     accumulate: bool,
 }
 
-/// `dW (+)= dy^T x`, `db (+)= sum dy`, and `dx = dy W` when given, for `weight` `[o, i]`.
+/// `dW (+)= dy^T x` (or its transpose), `db (+)= sum dy`, and `dx = dy W` when given, for
+/// `weight` `[o, i]`.
 #[allow(clippy::too_many_arguments)]
 fn linear_backward(
     weight: &[f32],
@@ -341,18 +377,33 @@ fn linear_backward(
     dx: Option<&mut [f32]>,
     par: Par,
 ) {
-    gemm(
-        grads.weight,
-        o,
-        i,
-        batch,
-        dy,
-        true,
-        x,
-        false,
-        grads.accumulate,
-        par,
-    );
+    if grads.weight_transposed {
+        gemm(
+            grads.weight,
+            i,
+            o,
+            batch,
+            x,
+            true,
+            dy,
+            false,
+            grads.accumulate,
+            par,
+        );
+    } else {
+        gemm(
+            grads.weight,
+            o,
+            i,
+            batch,
+            dy,
+            true,
+            x,
+            false,
+            grads.accumulate,
+            par,
+        );
+    }
     if !grads.accumulate {
         grads.bias.fill(0.0);
     }

@@ -2,7 +2,7 @@
 
 use rand::Rng;
 
-use crate::layers::{Activation, Linear};
+use crate::layers::{Activation, Linear, add_transposed};
 use crate::param::{Module, Param};
 use crate::tensor::{Par, ensure_at_least, ensure_len, row_chunks};
 
@@ -304,14 +304,20 @@ impl Mlp {
         }
         // The blocks' gradients, summed in block order.
         for (k, layer) in self.layers.iter_mut().enumerate() {
+            let transposed = layer.block_grad_transposed();
+            let (o, i) = (layer.outputs(), layer.inputs());
             for block in blocks.iter() {
                 let (dw, db) = &block.grads[k];
-                layer
-                    .weight
-                    .grad
-                    .iter_mut()
-                    .zip(dw)
-                    .for_each(|(g, d)| *g += d);
+                if transposed {
+                    add_transposed(&mut layer.weight.grad, dw, o, i);
+                } else {
+                    layer
+                        .weight
+                        .grad
+                        .iter_mut()
+                        .zip(dw)
+                        .for_each(|(g, d)| *g += d);
+                }
                 layer
                     .bias
                     .grad
