@@ -1360,3 +1360,59 @@ mod gru_tests {
         assert!(ga.iter().any(|g| *g != 0.0));
     }
 }
+
+#[cfg(test)]
+mod linear_grad_layout_tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// A layer's block weight gradient in the transposed layout is the `[out, in]` one to the
+    /// bit, over depths that cross the products' 512-row panels and widths that cross their
+    /// row chunks, and `add_transposed` puts it back where it belongs.
+    #[test]
+    fn the_transposed_block_gradient_is_the_plain_one_to_the_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for (i, o, rows) in [
+            (270, 512, 1024),
+            (20, 16, 452),
+            (348, 128, 1300),
+            (45, 64, 7),
+        ] {
+            let layer = Linear::new("l", i, o, &mut rng);
+            assert!(layer.block_grad_transposed(), "{i} -> {o}");
+            let x: Vec<f32> = (0..rows * i).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let dy: Vec<f32> = (0..rows * o).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut dw_t = vec![0.0; o * i];
+            let mut db = vec![0.0; o];
+            layer.backward_rows_into(&x, &dy, rows, &mut dw_t, &mut db, None, Par::Seq);
+            let mut plain = vec![0.0; o * i];
+            gemm(
+                &mut plain,
+                o,
+                i,
+                rows,
+                &dy,
+                true,
+                &x,
+                false,
+                false,
+                Par::Seq,
+            );
+            let mut back = vec![0.0; o * i];
+            add_transposed(&mut back, &dw_t, o, i);
+            assert!(
+                back.iter()
+                    .zip(&plain)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{i} -> {o} over {rows} rows"
+            );
+            let want_db: Vec<f32> = (0..o)
+                .map(|c| (0..rows).fold(0.0, |s, r| s + dy[r * o + c]))
+                .collect();
+            assert_eq!(db, want_db);
+        }
+        // Aligned input widths keep the weight's own layout.
+        assert!(!Linear::new("l", 512, 256, &mut rng).block_grad_transposed());
+        assert!(!Linear::new("l", 128, 12, &mut rng).block_grad_transposed());
+    }
+}
