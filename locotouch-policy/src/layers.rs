@@ -377,33 +377,24 @@ fn linear_backward(
     dx: Option<&mut [f32]>,
     par: Par,
 ) {
-    if grads.weight_transposed {
-        gemm(
-            grads.weight,
-            i,
-            o,
-            batch,
-            x,
-            true,
-            dy,
-            false,
-            grads.accumulate,
-            par,
-        );
+    // `dW = dy^T x` (`[o, i]`), or its transpose `x^T dy` (`[i, o]`).
+    let (rows, cols, lhs, rhs) = if grads.weight_transposed {
+        (i, o, x, dy)
     } else {
-        gemm(
-            grads.weight,
-            o,
-            i,
-            batch,
-            dy,
-            true,
-            x,
-            false,
-            grads.accumulate,
-            par,
-        );
-    }
+        (o, i, dy, x)
+    };
+    gemm(
+        grads.weight,
+        rows,
+        cols,
+        batch,
+        lhs,
+        true,
+        rhs,
+        false,
+        grads.accumulate,
+        par,
+    );
     if !grads.accumulate {
         grads.bias.fill(0.0);
     }
