@@ -6,11 +6,13 @@
 //! result is known) is checked with it.
 //!
 //! `cargo run --release -p locotouch-env --example physics_fingerprint -- [envs] [steps]
-//! [threads] [config] [amplitude]` (defaults 8, 1000, 1, `teacher`, 0.5; configurations as in
-//! `env_throughput`). Prints how many episodes ended, then `fingerprint <16 hex digits>` as its
-//! last line.
+//! [threads] [config] [amplitude] [joint rows]` (defaults 8, 1000, 1, `teacher`, 0.5, `once`;
+//! configurations as in `env_throughput`; joint rows `once` or `every`, the world's
+//! [`JointRowUpdate`](locotouch_env::world::JointRowUpdate)). Prints how many episodes ended,
+//! then `fingerprint <16 hex digits>` as its last line.
 
 use locotouch_env::BatchEnv;
+use locotouch_env::world::JointRowUpdate;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -37,7 +39,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let num = |i: usize, default: usize| common::count(&args, i, default);
     let (n, steps, threads) = (num(0, 8)?, num(1, 1000)?, num(2, 1)?);
-    let config = common::config(&args, 3)?;
+    let mut config = common::config(&args, 3)?;
+    config.physics.joint_rows = match args.get(5).map_or("once", String::as_str) {
+        "once" => JointRowUpdate::OncePerStep,
+        "every" => JointRowUpdate::EverySubstep,
+        other => return Err(format!("joint rows {other:?}: `once` or `every`").into()),
+    };
     let amplitude: f32 = match args.get(4) {
         Some(a) => a
             .parse()

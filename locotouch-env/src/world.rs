@@ -58,6 +58,23 @@ pub enum MotorModel {
     DcMotor,
 }
 
+/// When the solver builds the Go1's joint rows (their Jacobians, effective masses and
+/// orthogonalization) within a physics step of several substeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum JointRowUpdate {
+    /// Built at the step's first substep; at the later substeps each row's bias is measured
+    /// anew (the joint's exact position error at the substep's poses) and orthogonalized as the
+    /// row was, while the Jacobians stay the step's first (a 5 ms step turns a link by a few
+    /// hundredths of a radian), as the bodies' world-space inertias already do and as PhysX's
+    /// TGS solver, the authors' simulator, keeps them within a step. A joint at or near its
+    /// limit is rebuilt at every substep, so limits act as with [`Self::EverySubstep`].
+    #[default]
+    OncePerStep,
+    /// Rebuilt at every substep (rapier's own scheme), at about a fifth more cost per physics
+    /// step on the MuJoCo peer's scene.
+    EverySubstep,
+}
+
 /// How contact friction and restitution combine between two colliders.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum MaterialCombine {
@@ -180,6 +197,8 @@ pub struct PhysicsConfig {
     /// policy's actions about 12 of the 13 bodies counted as fast at every step, and their
     /// sweeps were a tenth of the physics step.
     pub continuous_collision: bool,
+    /// When the joint rows are built within a step. Default [`JointRowUpdate::OncePerStep`].
+    pub joint_rows: JointRowUpdate,
 }
 
 impl PhysicsConfig {
@@ -210,6 +229,7 @@ impl Default for PhysicsConfig {
             contact_prediction_m: 0.02,
             self_contact_prediction_m: 0.005,
             continuous_collision: false,
+            joint_rows: JointRowUpdate::OncePerStep,
         }
     }
 }
@@ -815,6 +835,7 @@ impl World {
         if !config.continuous_collision {
             params.max_ccd_substeps = 0;
         }
+        params.refresh_joint_biases = config.joint_rows == JointRowUpdate::OncePerStep;
         // Recycled contact pairs keep their points while the pair moves less than 5 cm: stale
         // skin contacts and foot touchdowns (measured: the skin read 0.4 N of a 16 N object, and
         // impacts overshot the joint limits by 0.5 rad).

@@ -2,7 +2,7 @@
 //! robustness, snapshots, determinism.
 #![allow(clippy::unwrap_used, clippy::needless_range_loop)]
 
-use locotouch_env::world::{ObjectShape, ObjectSpec, PhysicsConfig, World};
+use locotouch_env::world::{JointRowUpdate, ObjectShape, ObjectSpec, PhysicsConfig, World};
 use locotouch_env::{BatchEnv, EnvConfig, TransportEnv, default_joint_pos};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -54,6 +54,53 @@ fn robot_holds_its_default_pose_for_10_s_without_falling_or_drifting() {
         "joint gap {} m",
         w.max_joint_gap_m()
     );
+}
+
+/// 2 s of the Go1 swinging every joint by 0.1 rad about its default angle at 1.5 Hz: the
+/// worst joint gap over the run (m), the final joint angles and the final base position.
+fn swing_for_2_s(joint_rows: JointRowUpdate) -> (f32, [f32; 12], [f32; 3]) {
+    let mut w = World::go1(PhysicsConfig {
+        joint_rows,
+        ..PhysicsConfig::default()
+    })
+    .unwrap();
+    let d = default_joint_pos();
+    let mut worst_gap = 0.0f32;
+    for i in 0..400 {
+        let phase = std::f32::consts::TAU * 1.5 * i as f32 * 0.005;
+        let targets: [f32; 12] = std::array::from_fn(|k| d[k] + 0.1 * (phase + k as f32).sin());
+        w.step(&targets).unwrap();
+        worst_gap = worst_gap.max(w.max_joint_gap_m());
+    }
+    let s = w.robot_state();
+    (worst_gap, s.q, s.base_pos_w)
+}
+
+#[test]
+fn joint_rows_built_once_per_step_hold_the_joints_as_rows_rebuilt_every_substep_do() {
+    // Measured: worst gaps 2.98 mm (once per step) and 3.03 mm (every substep); after 2 s the
+    // joints differ by at most 0.0033 rad and the base by 0.8 mm. A bias measured from the
+    // wrong poses or orthogonalized wrongly lets the joints drift apart step after step.
+    let (gap_once, q_once, base_once) = swing_for_2_s(JointRowUpdate::OncePerStep);
+    let (gap_every, q_every, base_every) = swing_for_2_s(JointRowUpdate::EverySubstep);
+    assert!(
+        gap_once < 1.2 * gap_every + 2e-4,
+        "worst joint gap {gap_once} m once per step, {gap_every} m every substep"
+    );
+    for k in 0..12 {
+        assert!(
+            (q_once[k] - q_every[k]).abs() < 0.02,
+            "joint {k}: {} rad once per step, {} rad every substep",
+            q_once[k],
+            q_every[k]
+        );
+    }
+    for k in 0..3 {
+        assert!(
+            (base_once[k] - base_every[k]).abs() < 0.005,
+            "base {base_once:?} once per step, {base_every:?} every substep"
+        );
+    }
 }
 
 #[test]
