@@ -70,6 +70,7 @@ pub fn save(
         .collect();
     meta.insert("format".into(), FORMAT.into());
     let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| err(path, e.to_string()))?;
+    let bytes = with_sorted_header(bytes).map_err(|e| err(path, e))?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| PolicyError::Io {
             path: dir.display().to_string(),
@@ -93,6 +94,48 @@ pub fn save(
         })?;
     }
     Ok(())
+}
+
+/// The length of a safetensors file's header-size prefix (a little-endian `u64`), and the
+/// multiple the header is padded to.
+const HEADER_LEN_BYTES: usize = 8;
+
+/// Writes a serialized safetensors buffer's JSON header again with its keys in sorted order.
+///
+/// safetensors keeps the metadata in a `HashMap` and writes it in that map's iteration order,
+/// which changes from one process to the next: two saves of the same parameters and metadata
+/// gave files with the same tensors and differently ordered headers. Sorted, the same
+/// checkpoint is the same file, byte for byte (a checksum of a model identifies it). The
+/// tensors' data and offsets are untouched; the header is padded with spaces to a multiple of
+/// 8 bytes as safetensors pads it.
+fn with_sorted_header(bytes: Vec<u8>) -> std::result::Result<Vec<u8>, String> {
+    let Some(prefix) = bytes.first_chunk::<HEADER_LEN_BYTES>() else {
+        return Err("the serialized buffer is shorter than its header-size prefix".into());
+    };
+    let header_end = usize::try_from(u64::from_le_bytes(*prefix))
+        .ok()
+        .and_then(|n| n.checked_add(HEADER_LEN_BYTES))
+        .filter(|&end| end <= bytes.len())
+        .ok_or("the serialized header's size exceeds the buffer")?;
+    let mut header: BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[HEADER_LEN_BYTES..header_end])
+            .map_err(|e| format!("the serialized header is not a JSON object: {e}"))?;
+    if let Some(metadata) = header.get_mut("__metadata__") {
+        // Through a BTreeMap, whether or not serde_json keeps its maps in insertion order.
+        let sorted: BTreeMap<String, serde_json::Value> =
+            serde_json::from_value(metadata.take())
+                .map_err(|e| format!("the serialized metadata is not a JSON object: {e}"))?;
+        *metadata = serde_json::Value::Object(sorted.into_iter().collect());
+    }
+    let mut json =
+        serde_json::to_vec(&header).map_err(|e| format!("the header could not be written: {e}"))?;
+    json.resize(json.len().next_multiple_of(HEADER_LEN_BYTES), b' ');
+    let data = &bytes[header_end..];
+    let mut out = Vec::with_capacity(HEADER_LEN_BYTES + json.len() + data.len());
+    out.extend_from_slice(&(json.len() as u64).to_le_bytes());
+    out.extend_from_slice(&json);
+    out.extend_from_slice(data);
+    Ok(out)
 }
 
 /// Where the config of the checkpoint at `path` is written: `<path>.json`.
@@ -225,5 +268,48 @@ impl<M: Module> ModuleMut for M {
                 p.value.copy_from_slice(v);
             }
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_same_checkpoint_is_the_same_file() {
+        let dir = std::env::temp_dir().join(format!("locotouch-ck-bytes-{}", std::process::id()));
+        use rand::SeedableRng;
+        let net = crate::mlp::Mlp::new(
+            "net",
+            &[3, 5, 2],
+            crate::layers::Activation::Elu,
+            crate::layers::Activation::Identity,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(7),
+        );
+        let metadata: BTreeMap<String, String> = (0..24)
+            .map(|i| (format!("key{i:02}"), format!("value {i}")))
+            .collect();
+        let mut files = Vec::new();
+        // Each save builds a fresh HashMap, whose iteration order is seeded anew.
+        for k in 0..4 {
+            let path = dir.join(format!("net{k}.safetensors"));
+            save(&path, &net, &[], &metadata).unwrap();
+            files.push(std::fs::read(&path).unwrap());
+            let back = read(&path).unwrap();
+            let mut want = metadata.clone();
+            want.insert("format".into(), FORMAT.into());
+            assert_eq!(back.metadata, want);
+        }
+        for f in &files[1..] {
+            assert_eq!(f, &files[0], "two saves of one checkpoint differ");
+        }
+        let header_len = u64::from_le_bytes(files[0][..8].try_into().unwrap()) as usize;
+        assert_eq!(header_len % 8, 0, "the header keeps its 8-byte alignment");
+        let header = std::str::from_utf8(&files[0][8..8 + header_len]).unwrap();
+        let keys: Vec<usize> = (0..24)
+            .map(|i| header.find(&format!("\"key{i:02}\"")).unwrap())
+            .collect();
+        assert!(keys.windows(2).all(|w| w[0] < w[1]), "{header}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
