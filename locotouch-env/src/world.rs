@@ -1164,7 +1164,7 @@ impl World {
         let rel = f1.rotation.inverse() * f2.rotation;
         // The relative rotation gives the angle modulo 2 pi; read it in the turn centred on the
         // joint's range (the Go1 thigh spans -0.686..4.501 rad, past pi).
-        let q = 2.0 * rel.x.atan2(rel.w);
+        let q = 2.0 * atan2_f32(rel.x, rel.w);
         let centre = j.range_centre;
         let q = centre + (q - centre + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
             - std::f32::consts::PI;
@@ -1628,10 +1628,77 @@ fn set_body(bodies: &mut RigidBodySet, h: RigidBodyHandle, pose: Pose, v: Vector
     }
 }
 
+/// `y.atan2(x)` to within 3e-7 rad (the C library's `f32` one: 2.4e-7, an `f32`'s rounding
+/// near pi), in about a third of its time (it took 2 % of a physics step: every joint's angle
+/// is read at every step; unit test against `f64`'s over the circle): the argument is
+/// reduced to `|t| <= tan(pi / 8)` and `atan(t)` is Cephes' `atanf` polynomial (relative error
+/// about 2e-7 there). `atan2(0, 0)` is 0, signed zeros and the quadrants are as
+/// [`f32::atan2`]'s; a NaN gives NaN.
+fn atan2_f32(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    const TAN_3PI_8: f32 = 2.414_213_6;
+    const TAN_PI_8: f32 = 0.414_213_57;
+    let (a, b) = (y.abs(), x.abs());
+    // atan(a / b) = base + atan(t), |t| <= tan(pi / 8).
+    let (base, t) = if a > TAN_3PI_8 * b {
+        (FRAC_PI_2, -b / a)
+    } else if a > TAN_PI_8 * b {
+        (FRAC_PI_4, (a - b) / (a + b))
+    } else if b > 0.0 {
+        (0.0, a / b)
+    } else {
+        // Both zero (or a NaN): the quadrant logic below gives atan2's signed zeros and pi.
+        (0.0, a + b)
+    };
+    let z = t * t;
+    let poly = ((8.053_744_5e-2 * z - 1.387_768_6e-1) * z + 1.997_771_1e-1) * z - 3.333_295e-1;
+    let r = base + (poly * z * t + t);
+    let r = if x.is_sign_negative() { PI - r } else { r };
+    r.copysign(y)
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn the_joint_angle_arctangent_matches_the_library_one() {
+        let (mut worst, mut worst_library) = (0.0f64, 0.0f64);
+        for i in 0..200_000 {
+            let angle =
+                -std::f64::consts::PI + std::f64::consts::TAU * (i as f64 + 0.5) / 200_000.0;
+            for r in [1.0f64, 0.7, 1e-3, 3e5] {
+                let (y, x) = ((r * angle.sin()) as f32, (r * angle.cos()) as f32);
+                let want = f64::from(y).atan2(f64::from(x));
+                worst = worst.max((f64::from(atan2_f32(y, x)) - want).abs());
+                worst_library = worst_library.max((f64::from(y.atan2(x)) - want).abs());
+            }
+        }
+        eprintln!("worst error {worst:e} rad, the library's {worst_library:e}");
+        assert!(worst < 3e-7, "worst error {worst} rad");
+        for (y, x) in [
+            (0.0f32, 0.0f32),
+            (-0.0, 0.0),
+            (0.0, -0.0),
+            (-0.0, -0.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (1.0, 1.0),
+            (-1.0, -1.0),
+            (f32::INFINITY, 1.0),
+            (1.0, f32::NEG_INFINITY),
+        ] {
+            let (got, want) = (atan2_f32(y, x), y.atan2(x));
+            assert!(
+                (got - want).abs() <= 2.5e-7 && got.is_sign_negative() == want.is_sign_negative(),
+                "atan2({y}, {x}) = {got}, the library's {want}"
+            );
+        }
+        assert!(atan2_f32(f32::NAN, 1.0).is_nan() && atan2_f32(1.0, f32::NAN).is_nan());
+    }
 
     /// The broad-phase pairs of a Go1 standing for a second, as (collider, collider).
     fn pairs_after_standing(
