@@ -473,10 +473,40 @@ pub struct World {
     hips: Vec<ColliderHandle>,
     limbs: Vec<ColliderHandle>,
     base_colliders: Vec<ColliderHandle>,
-    collider_role: HashMap<ColliderHandle, Role>,
+    collider_role: RoleTable,
     object: Option<(RigidBodyHandle, ColliderHandle)>,
     ground: ColliderHandle,
     base_mprops: MassProperties,
+}
+
+/// The robot colliders' roles, found by the handle's index: every contact pair asks at every
+/// physics step, where a hashed map's lookups took 2.5 % of the locomotion environment's
+/// instructions.
+#[derive(Debug, Clone, Default)]
+struct RoleTable {
+    /// By collider index: the handle (its generation checked on lookup) and its role.
+    slots: Vec<Option<(ColliderHandle, Role)>>,
+}
+
+impl RoleTable {
+    fn insert(&mut self, c: ColliderHandle, role: Role) {
+        let i = c.into_raw_parts().0 as usize;
+        if self.slots.len() <= i {
+            self.slots.resize(i + 1, None);
+        }
+        self.slots[i] = Some((c, role));
+    }
+
+    fn get(&self, c: &ColliderHandle) -> Option<&Role> {
+        match self.slots.get(c.into_raw_parts().0 as usize) {
+            Some(Some((h, role))) if h == c => Some(role),
+            _ => None,
+        }
+    }
+
+    fn contains_key(&self, c: &ColliderHandle) -> bool {
+        self.get(c).is_some()
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -731,7 +761,7 @@ impl World {
             .iter()
             .map(|g| geom(g))
             .collect::<Result<Vec<_>>>()?;
-        let mut collider_role = HashMap::new();
+        let mut collider_role = RoleTable::default();
         let mut base_colliders = Vec::new();
         let mut robot_bodies = Vec::new();
         let mut object = None;
@@ -1661,6 +1691,24 @@ fn atan2_f32(y: f32, x: f32) -> f32 {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+
+    #[test]
+    fn a_role_is_found_by_its_own_handle_only() {
+        let mut table = RoleTable::default();
+        let foot = ColliderHandle::from_raw_parts(3, 0);
+        table.insert(foot, Role::Foot(2));
+        table.insert(ColliderHandle::from_raw_parts(0, 1), Role::Skin);
+        assert_eq!(table.get(&foot), Some(&Role::Foot(2)));
+        assert_eq!(
+            table.get(&ColliderHandle::from_raw_parts(0, 1)),
+            Some(&Role::Skin)
+        );
+        // The same slot of another generation (a collider removed and its slot reused) and
+        // slots never filled or past the table have no role.
+        assert!(!table.contains_key(&ColliderHandle::from_raw_parts(3, 1)));
+        assert!(!table.contains_key(&ColliderHandle::from_raw_parts(1, 0)));
+        assert!(!table.contains_key(&ColliderHandle::from_raw_parts(40, 0)));
+    }
 
     #[test]
     fn the_joint_angle_arctangent_matches_the_library_one() {
