@@ -1187,19 +1187,19 @@ impl World {
     }
 
     fn joint_state(&self, j: &JointInfo) -> (f32, f32, Vector) {
-        let p1 = self.state.bodies[j.parent].position();
-        let p2 = self.state.bodies[j.child].position();
-        let f1 = *p1 * j.frame1;
-        let f2 = *p2 * j.frame2;
-        let rel = f1.rotation.inverse() * f2.rotation;
+        let (parent, child) = (&self.state.bodies[j.parent], &self.state.bodies[j.child]);
+        // The rotations of `position * frame` (the joint frames in the world); their
+        // translations are not needed.
+        let r1 = parent.position().rotation * j.frame1.rotation;
+        let r2 = child.position().rotation * j.frame2.rotation;
+        let rel = r1.inverse() * r2;
         // The relative rotation gives the angle modulo 2 pi; read it in the turn centred on the
         // joint's range (the Go1 thigh spans -0.686..4.501 rad, past pi).
         let q = 2.0 * atan2_f32(rel.x, rel.w);
         let centre = j.range_centre;
-        let q = centre + (q - centre + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
-            - std::f32::consts::PI;
-        let axis = f1.rotation * Vector::X;
-        (q, self.joint_rate(j, axis), axis)
+        let q = centre + wrap_to_turn(q - centre + std::f32::consts::PI) - std::f32::consts::PI;
+        let axis = r1 * Vector::X;
+        (q, (child.angvel() - parent.angvel()).dot(axis), axis)
     }
 
     /// A joint's velocity, rad/s: the child's angular velocity relative to the parent's about
@@ -1658,6 +1658,25 @@ fn set_body(bodies: &mut RigidBodySet, h: RigidBodyHandle, pose: Pose, v: Vector
     }
 }
 
+/// `x.rem_euclid(TAU)` to the bit, without the division of the general remainder where `x` is
+/// within one turn of `[0, TAU)`, as a joint angle read from its rotation always is: on
+/// `[TAU, 2 TAU)` the remainder `x - TAU` is exact (Sterbenz), and on `(-TAU, 0)` `rem_euclid`
+/// itself returns the rounded `x + TAU`.
+#[inline]
+fn wrap_to_turn(x: f32) -> f32 {
+    use std::f32::consts::TAU;
+    if (0.0..TAU).contains(&x) {
+        x
+    } else if (TAU..2.0 * TAU).contains(&x) {
+        x - TAU
+    } else if x < 0.0 && x > -TAU {
+        // (At exactly -TAU `rem_euclid` gives -0.0: the general path below.)
+        x + TAU
+    } else {
+        x.rem_euclid(TAU)
+    }
+}
+
 /// `y.atan2(x)` to within 3e-7 rad (the C library's `f32` one: 2.4e-7, an `f32`'s rounding
 /// near pi), in about a third of its time (it took 2 % of a physics step: every joint's angle
 /// is read at every step; unit test against `f64`'s over the circle): the argument is
@@ -1746,6 +1765,48 @@ mod tests {
             );
         }
         assert!(atan2_f32(f32::NAN, 1.0).is_nan() && atan2_f32(1.0, f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn the_angle_wrap_is_the_euclidean_remainder_to_the_bit() {
+        use std::f32::consts::TAU;
+        let mut values = vec![
+            0.0f32,
+            -0.0,
+            TAU,
+            -TAU,
+            2.0 * TAU,
+            -2.0 * TAU,
+            3.0 * TAU,
+            1e-30,
+            -1e-30,
+            1e7,
+            -1e7,
+        ];
+        values.extend([
+            f32::MIN_POSITIVE,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ]);
+        for t in [0.0f32, TAU, -TAU, 2.0 * TAU] {
+            values.extend([t.next_down(), t.next_up()]);
+        }
+        // Every 997th f32 bit pattern from -3 TAU to 3 TAU, both signs.
+        values.extend(
+            (0..0x4198_0000u32)
+                .step_by(997)
+                .map(f32::from_bits)
+                .filter(|x| *x <= 3.0 * TAU)
+                .flat_map(|x| [x, -x]),
+        );
+        for x in values {
+            let (got, want) = (wrap_to_turn(x), x.rem_euclid(TAU));
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "wrap({x:e}) = {got:e}, rem_euclid {want:e}"
+            );
+        }
     }
 
     /// The broad-phase pairs of a Go1 standing for a second, as (collider, collider).
