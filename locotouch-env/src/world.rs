@@ -1199,13 +1199,7 @@ impl World {
         let centre = j.range_centre;
         let q = centre + wrap_to_turn(q - centre + std::f32::consts::PI) - std::f32::consts::PI;
         let axis = r1 * Vector::X;
-        (q, (child.angvel() - parent.angvel()).dot(axis), axis)
-    }
-
-    /// A joint's velocity, rad/s: the child's angular velocity relative to the parent's about
-    /// the joint's world `axis`.
-    fn joint_rate(&self, j: &JointInfo, axis: Vector) -> f32 {
-        (self.state.bodies[j.child].angvel() - self.state.bodies[j.parent].angvel()).dot(axis)
+        (q, joint_rate(parent, child, axis), axis)
     }
 
     /// The joint velocities, rad/s, in the order of [`RobotState::dq`] and to the bit the
@@ -1214,10 +1208,10 @@ impl World {
     pub fn joint_velocities(&self) -> [f32; NUM_JOINTS] {
         std::array::from_fn(|k| {
             let j = &self.joints[k];
+            let (parent, child) = (&self.state.bodies[j.parent], &self.state.bodies[j.child]);
             // The rotation of `position * frame1`, the joint frame `joint_state` reads.
-            let axis =
-                (self.state.bodies[j.parent].position().rotation * j.frame1.rotation) * Vector::X;
-            self.joint_rate(j, axis)
+            let axis = (parent.position().rotation * j.frame1.rotation) * Vector::X;
+            joint_rate(parent, child, axis)
         })
     }
 
@@ -1656,6 +1650,13 @@ fn set_body(bodies: &mut RigidBodySet, h: RigidBodyHandle, pose: Pose, v: Vector
         rb.set_linvel(v, true);
         rb.set_angvel(Vector::ZERO, true);
     }
+}
+
+/// A joint's velocity, rad/s: the child's angular velocity relative to the parent's about the
+/// joint's world `axis`.
+#[inline]
+fn joint_rate(parent: &RigidBody, child: &RigidBody, axis: Vector) -> f32 {
+    (child.angvel() - parent.angvel()).dot(axis)
 }
 
 /// `x.rem_euclid(TAU)` to the bit, without the division of the general remainder where `x` is
