@@ -50,9 +50,10 @@ fn run_seeds(truth: &DynamicsModel, seeds: &[u64], seconds: f64) -> Vec<Dynamics
 // The detection of a hidden effect is statistical: the recording's noise and its trajectory
 // (which the last bits of the physics change, as any change to the solver does) decide the
 // marginal cases. The two tests below check it over five recordings each; measured over
-// recordings 1-10: the 20 ms latency named first every time, as 20 ms in 9 or 10 of them
-// (15 ms, one physics step short, or a remaining gap flagged, in the last); the 8 mm
-// compliance named first in 8 of 10, within 2 mm in 6 or 7.
+// recordings 1-10: the 20 ms latency named first every time, as 20 ms in 9 of them (25 ms,
+// one physics step long, in recording 4); the 8 mm compliance named first in all 10, within
+// 2 mm in 8 (over recordings 1-15: first in 13, within 2 mm in 11, mostly as 6 mm; 4 of the
+// test's 5). `examples/dynamics_detection.rs` measures these rates.
 
 #[test]
 fn a_hidden_actuator_latency_is_named_with_its_value() {

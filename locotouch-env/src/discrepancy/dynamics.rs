@@ -3,8 +3,9 @@
 //!
 //! Every `segment_steps` control steps the world is reset to the recorded state (joint angles
 //! and rates; base roll and pitch from the recorded gravity, its height from the feet in
-//! contact, its velocities; the object at its recorded pose), primed with the recorded targets
-//! for the actuator delay line, and rolled out over the segment. The gap is the mean over
+//! contact, which rest on the ground on average; its velocities; the object at its recorded
+//! pose), primed with the recorded targets for the actuator delay line, and rolled out over
+//! the segment. The gap is the mean over
 //! segments of the normalised squared joint error (0.05 rad, 1 rad/s) plus the share of foot
 //! contacts that disagree. Candidates (`actuator_latency`, `foot_compliance`, `foot_friction`,
 //! `base_mass`) are fitted on alternating segments and accepted on the others.
@@ -276,6 +277,28 @@ fn dyn_frames_with(frames: &[RecordedFrame], estimated_velocity: bool) -> Result
         .collect()
 }
 
+/// The height, in the frame the robot was placed in, at which the ground goes under the feet
+/// centred at `feet_w` with `radii`: the mean lowest point of the feet in contact,
+/// or the lowest foot's when none is. The mean, not the lowest of them: each foot's height
+/// carries the recorded joints' measurement noise, and the lowest foot in contact is the one
+/// whose noise points down, so resting it on the ground lifts the robot by that noise (with
+/// the generator's 0.002 rad, about as much as a few millimetres of foot compliance: over 15
+/// recordings of a hidden 8 mm, the diagnosis named it within 2 mm in 8 with the lowest foot,
+/// in 11 with the mean).
+fn ground_level(feet_w: &[[f32; 3]; 4], radii: &[f32; 4], contact: &[bool; 4]) -> f32 {
+    let bottoms = feet_w.iter().zip(radii).map(|(p, r)| p[2] - r);
+    let (sum, n) = bottoms
+        .clone()
+        .zip(contact)
+        .filter(|(_, c)| **c)
+        .fold((0.0f32, 0u32), |(s, n), (b, _)| (s + b, n + 1));
+    if n > 0 {
+        sum / n as f32
+    } else {
+        bottoms.fold(f32::INFINITY, f32::min)
+    }
+}
+
 /// Resets `world` into recorded frame `f` (see the module docs).
 fn reset_to(world: &mut World, object: &ObjectSpec, f: &DynFrame) -> Result<()> {
     let g = f.gravity;
@@ -283,22 +306,8 @@ fn reset_to(world: &mut World, object: &ObjectSpec, f: &DynFrame) -> Result<()> 
     let roll = (-g[1]).atan2(-g[2]);
     let quat = wxyz(Rotation::from_rotation_y(pitch) * Rotation::from_rotation_x(roll));
     world.place_robot([0.0, 0.0, 1.0], quat, &f.q, [0.0; 3])?;
-    let feet = world.feet();
-    let radii = world.foot_radii_m();
-    let lowest = |only_contact: bool| {
-        feet.iter()
-            .zip(radii)
-            .zip(f.foot_contact)
-            .filter(|(_, c)| !only_contact || *c)
-            .map(|((p, r), _)| p.0[2] - r)
-            .fold(f32::INFINITY, f32::min)
-    };
-    let low = if f.foot_contact.iter().any(|c| *c) {
-        lowest(true)
-    } else {
-        lowest(false)
-    };
-    let z = 1.0 - low;
+    let feet_w = world.feet().map(|(p, _)| p);
+    let z = 1.0 - ground_level(&feet_w, &world.foot_radii_m(), &f.foot_contact);
     let v_w = rotate(quat, f.base_lin_vel);
     world.place_robot([0.0, 0.0, z], quat, &f.q, v_w)?;
     world.set_robot_velocities(&f.dq, v_w, rotate(quat, f.base_ang_vel))?;
@@ -1002,6 +1011,27 @@ mod tests {
             let err = segment_error(&mut w, &m.object, &f, k, 5).unwrap();
             assert!(err < 0.5, "segment {k}: normalised error {err}");
         }
+    }
+
+    #[test]
+    fn the_ground_goes_under_the_mean_of_the_feet_in_contact_or_the_lowest_foot() {
+        let feet = [
+            [0.2, -0.1, 0.03],
+            [0.2, 0.1, 0.01],
+            [-0.2, -0.1, 0.05],
+            [-0.2, 0.1, 0.5],
+        ];
+        let radii = [0.02; 4];
+        // Feet 0 and 1 in contact: bottoms 0.01 and -0.01, mean 0.
+        let z = ground_level(&feet, &radii, &[true, true, false, false]);
+        assert!(z.abs() < 1e-7, "{z}");
+        // Three in contact (bottoms 0.01, -0.01, 0.03): their mean; the foot in the air is
+        // left out.
+        let z = ground_level(&feet, &radii, &[true, true, true, false]);
+        assert!((z - 0.01).abs() < 1e-7, "{z}");
+        // None in contact: the lowest foot's bottom.
+        let z = ground_level(&feet, &radii, &[false; 4]);
+        assert!((z + 0.01).abs() < 1e-7, "{z}");
     }
 
     #[test]
