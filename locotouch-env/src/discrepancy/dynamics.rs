@@ -5,10 +5,10 @@
 //! and rates; base roll and pitch from the recorded gravity, its height from the feet in
 //! contact, which rest on the ground on average; its velocities; the object at its recorded
 //! pose), primed with the recorded targets for the actuator delay line, and rolled out over
-//! the segment. The gap is the mean over
-//! segments of the normalised squared joint error (0.05 rad, 1 rad/s) plus the share of foot
-//! contacts that disagree. Candidates (`actuator_latency`, `foot_compliance`, `foot_friction`,
-//! `base_mass`) are fitted on alternating segments and accepted on the others.
+//! the segment. The gap is the mean over segments of the normalised squared joint error
+//! (0.05 rad, 1 rad/s) plus the share of foot contacts that disagree. Candidates
+//! (`actuator_latency`, `foot_compliance`, `foot_friction`, `base_mass`, `rotor_inertia`) are
+//! fitted on alternating segments and accepted on the others.
 
 use serde::{Deserialize, Serialize};
 
@@ -278,8 +278,8 @@ fn dyn_frames_with(frames: &[RecordedFrame], estimated_velocity: bool) -> Result
 }
 
 /// The height, in the frame the robot was placed in, at which the ground goes under the feet
-/// centred at `feet_w` with `radii`: the mean lowest point of the feet in contact,
-/// or the lowest foot's when none is. The mean, not the lowest of them: each foot's height
+/// centred at `feet_w` with `radii`: the mean lowest point of the feet in contact, or the
+/// lowest foot's when none is. The mean, not the lowest of them: each foot's height
 /// carries the recorded joints' measurement noise, and the lowest foot in contact is the one
 /// whose noise points down, so resting it on the ground lifts the robot by that noise (with
 /// the generator's 0.002 rad, about as much as a few millimetres of foot compliance: over 15
