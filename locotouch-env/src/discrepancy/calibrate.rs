@@ -175,6 +175,17 @@ pub(crate) fn fit(
         .into_iter()
         .map(|k| k * nominal.threshold_n)
         .collect();
+    // The finer threshold grids around a best value stay inside the range searched (three
+    // rounds of them would otherwise walk a threshold at the range's edge far past it).
+    let (th_lo, th_hi) = (t_lo * nominal.threshold_n, t_hi * nominal.threshold_n);
+    let fine_thresholds = |centre: f64, width: f64, n: usize| -> Vec<f64> {
+        let mut t: Vec<f64> = log_grid(centre / width, centre * width, n)
+            .into_iter()
+            .map(|t| t.clamp(th_lo, th_hi))
+            .collect();
+        t.push(centre);
+        t
+    };
     // The wide grid and the starting model's own threshold (a sharp optimum there is missed
     // between grid points otherwise).
     let with_start = {
@@ -184,8 +195,7 @@ pub(crate) fn fit(
     };
     if !footprint {
         let (coarse, _) = profile_threshold(start, trace, measured, fit_frames, &with_start)?;
-        let mut fine = log_grid(coarse / 1.1, coarse * 1.1, 41);
-        fine.push(coarse);
+        let fine = fine_thresholds(coarse, 1.1, 41);
         let (th, _) = profile_threshold(start, trace, measured, fit_frames, &fine)?;
         let mut m = start.clone();
         m.threshold_n = th;
@@ -224,8 +234,7 @@ pub(crate) fn fit(
         let width: f64 = [1.3, 1.12, 1.05][round];
         for axis in 0..2 {
             let centre = if axis == 0 { best.0 } else { best.1 };
-            let mut fine: Vec<f64> = log_grid(best.2 / width.powi(2), best.2 * width.powi(2), 33);
-            fine.push(best.2);
+            let fine = fine_thresholds(best.2, width.powi(2), 33);
             for s in log_grid(centre / width, centre * width, 7) {
                 let s = s.clamp(f_lo, f_hi);
                 let (sx, sy) = if axis == 0 { (s, best.1) } else { (best.0, s) };
@@ -344,5 +353,53 @@ mod tests {
         assert!(ll(&fitted) >= ll(&nominal) - 1e-6, "{fitted:?}");
         assert!((fitted.footprint_x_m / nominal.footprint_x_m - 1.0).abs() < 0.1);
         assert!((fitted.threshold_n / nominal.threshold_n - 1.0).abs() < 0.3);
+    }
+
+    #[test]
+    fn the_fitted_threshold_stays_inside_the_range_searched() {
+        let shape = ObjectShape::Cylinder {
+            radius_m: 0.05,
+            length_m: 0.3,
+        };
+        let trace = scripted_trace(shape, 1.0, 6.0, 100.0, 22).unwrap();
+        let nominal = SensorModel::baseline();
+        // A skin far more sensitive than the nominal: its threshold below the default range.
+        let skin = SensorModel {
+            threshold_n: 0.01 * nominal.threshold_n,
+            ..nominal.clone()
+        };
+        let maps: Vec<TaxelMap> = generate_measured(&skin, &trace, 22 ^ 0xa5a5)
+            .unwrap()
+            .into_iter()
+            .map(|f| f.taxels)
+            .collect();
+        let (fit_frames, _) = super::super::diagnose::split(&trace, &maps, 1.0).unwrap();
+        let scale = |config: &CalibrationConfig, footprint: bool| {
+            let m = fit(
+                &nominal,
+                &nominal,
+                &trace,
+                &maps,
+                &fit_frames,
+                config,
+                footprint,
+            )
+            .unwrap();
+            m.threshold_n / nominal.threshold_n
+        };
+        let default = CalibrationConfig::default();
+        let [lo, hi] = default.threshold_scale_range;
+        for footprint in [true, false] {
+            let s = scale(&default, footprint);
+            assert!((lo..=hi).contains(&s), "footprint {footprint}: scale {s}");
+        }
+        // With the range opened downwards the same search goes below the default range: the
+        // bound above is what kept it inside.
+        let wide = CalibrationConfig {
+            threshold_scale_range: [0.002, 20.0],
+            ..default
+        };
+        let s = scale(&wide, true);
+        assert!(s < lo, "scale {s} with the range opened");
     }
 }
