@@ -20,17 +20,6 @@ use locotouch_env::discrepancy::{
 };
 use rayon::prelude::*;
 
-/// The effect's one parameter, in its unit.
-fn parameter(e: &DynamicsEffect) -> f64 {
-    match *e {
-        DynamicsEffect::ActuatorLatency { seconds } => seconds,
-        DynamicsEffect::FootCompliance { early_touchdown_m } => early_touchdown_m,
-        DynamicsEffect::FootFriction { coefficient } => coefficient,
-        DynamicsEffect::BaseMass { delta_kg } => delta_kg,
-        DynamicsEffect::RotorInertia { kg_m2 } => kg_m2,
-    }
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let hidden: DynamicsEffect = serde_json::from_str(
@@ -63,7 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let named_first = d.effects.first().map(|e| e.name());
         let fitted = d.effects.iter().find(|e| e.name() == hidden.name());
         let is_first = named_first == Some(hidden.name());
-        let close = fitted.is_some_and(|e| (parameter(e) - parameter(&hidden)).abs() <= tolerance);
+        let close = fitted.is_some_and(|e| (e.parameter() - hidden.parameter()).abs() <= tolerance);
         first += usize::from(is_first);
         within += usize::from(is_first && close);
         println!(
@@ -71,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             i + 1,
             named_first.unwrap_or("nothing"),
             hidden.name(),
-            fitted.map_or("not named".to_string(), |e| format!("{}", parameter(e))),
+            fitted.map_or("not named".to_string(), |e| e.parameter().to_string()),
             d.gap_before,
             d.gap_after,
         );

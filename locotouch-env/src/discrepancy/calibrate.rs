@@ -318,20 +318,27 @@ mod tests {
     use crate::discrepancy::{generate_measured, scripted_trace};
     use locotouch_tactile::ObjectShape;
 
-    #[test]
-    fn the_renderers_own_skin_calibrates_to_the_nominal() {
+    /// 6 s of a scripted cylinder read by `skin` (recording `seed`): the trace, the maps and
+    /// the fit half's frames.
+    fn recording(skin: &SensorModel, seed: u64) -> (WorldTrace, Vec<TaxelMap>, Vec<usize>) {
         let shape = ObjectShape::Cylinder {
             radius_m: 0.05,
             length_m: 0.3,
         };
-        let trace = scripted_trace(shape, 1.0, 6.0, 100.0, 21).unwrap();
-        let nominal = SensorModel::baseline();
-        let maps: Vec<TaxelMap> = generate_measured(&nominal, &trace, 21 ^ 0xa5a5)
+        let trace = scripted_trace(shape, 1.0, 6.0, 100.0, seed).unwrap();
+        let maps: Vec<TaxelMap> = generate_measured(skin, &trace, seed ^ 0xa5a5)
             .unwrap()
             .into_iter()
             .map(|f| f.taxels)
             .collect();
         let (fit_frames, _) = super::super::diagnose::split(&trace, &maps, 1.0).unwrap();
+        (trace, maps, fit_frames)
+    }
+
+    #[test]
+    fn the_renderers_own_skin_calibrates_to_the_nominal() {
+        let nominal = SensorModel::baseline();
+        let (trace, maps, fit_frames) = recording(&nominal, 21);
         let ll = |m: &SensorModel| {
             let r = SensorRenderer::new(m.clone())
                 .unwrap()
@@ -357,23 +364,13 @@ mod tests {
 
     #[test]
     fn the_fitted_threshold_stays_inside_the_range_searched() {
-        let shape = ObjectShape::Cylinder {
-            radius_m: 0.05,
-            length_m: 0.3,
-        };
-        let trace = scripted_trace(shape, 1.0, 6.0, 100.0, 22).unwrap();
         let nominal = SensorModel::baseline();
         // A skin far more sensitive than the nominal: its threshold below the default range.
         let skin = SensorModel {
             threshold_n: 0.01 * nominal.threshold_n,
             ..nominal.clone()
         };
-        let maps: Vec<TaxelMap> = generate_measured(&skin, &trace, 22 ^ 0xa5a5)
-            .unwrap()
-            .into_iter()
-            .map(|f| f.taxels)
-            .collect();
-        let (fit_frames, _) = super::super::diagnose::split(&trace, &maps, 1.0).unwrap();
+        let (trace, maps, fit_frames) = recording(&skin, 22);
         let scale = |config: &CalibrationConfig, footprint: bool| {
             let m = fit(
                 &nominal,

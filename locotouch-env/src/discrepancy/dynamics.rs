@@ -108,6 +108,17 @@ impl DynamicsEffect {
             Self::RotorInertia { .. } => "rotor_inertia",
         }
     }
+
+    /// The effect's one parameter, in its unit (s, m, the coefficient, kg or kg m^2).
+    pub fn parameter(&self) -> f64 {
+        match *self {
+            Self::ActuatorLatency { seconds } => seconds,
+            Self::FootCompliance { early_touchdown_m } => early_touchdown_m,
+            Self::FootFriction { coefficient } => coefficient,
+            Self::BaseMass { delta_kg } => delta_kg,
+            Self::RotorInertia { kg_m2 } => kg_m2,
+        }
+    }
 }
 
 impl DynamicsModel {
