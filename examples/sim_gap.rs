@@ -30,7 +30,7 @@ use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
 use clap::Parser;
-use locotouch_env::discrepancy::{
+use locotouch_discrepancy::{
     DiagnosisConfig, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, EffectKind,
     SensorEffect, SensorModel, WorldTrace, calibrate, diagnose, diagnose_dynamics,
     dynamics_reference, generate_dynamics, generate_measured, scripted_trace,

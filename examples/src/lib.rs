@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use locotouch_env::discrepancy::{Diagnosis, Residual};
+use locotouch_discrepancy::{Diagnosis, Residual};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 

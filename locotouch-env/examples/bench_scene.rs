@@ -78,7 +78,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let trunk_z = w.robot_state().base_pos_w[2];
     let object_z = w.object_state().map_or(f32::NAN, |o| o.pos_w[2]);
     println!(
-        "locotouch-env (rapier 0.36) transport scene: {:.0} physics steps/s on 1 thread ({:.0} control steps/s at 50 Hz); after 10 s trunk z {trunk_z:.3}, object z {object_z:.3}, max joint gap {:.2} mm",
+        "locotouch-env (rapier 0.36, {:?}) transport scene: {:.0} physics steps/s on 1 thread ({:.0} control steps/s at 50 Hz); after 10 s trunk z {trunk_z:.3}, object z {object_z:.3}, max joint gap {:.2} mm",
+        locotouch_env::world::RAPIER_BUILD,
         sps,
         sps / 4.0,
         w.max_joint_gap_m() * 1000.0

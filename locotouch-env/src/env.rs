@@ -46,7 +46,7 @@ pub enum SkinContact {
 }
 
 /// Defects of a real skin the simulated one can carry (what the discrepancy workflow fits:
-/// [`crate::discrepancy::SensorModel::apply_to`]).
+/// `locotouch_discrepancy::SensorModel::apply_to` in the `locotouch-discrepancy` crate).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct SensorDefects {
@@ -568,7 +568,7 @@ pub struct TransportEnv {
 
 /// A tactile-crate object shape (a recording's) in the world's terms, the inverse of
 /// [`tactile_shape`].
-pub(crate) fn world_shape(shape: locotouch_tactile::ObjectShape) -> ObjectShape {
+pub fn world_shape(shape: locotouch_tactile::ObjectShape) -> ObjectShape {
     match shape {
         locotouch_tactile::ObjectShape::Cylinder { radius_m, length_m } => ObjectShape::Cylinder {
             radius_m: radius_m as f32,
@@ -584,7 +584,7 @@ pub(crate) fn world_shape(shape: locotouch_tactile::ObjectShape) -> ObjectShape 
 }
 
 /// The world's object shape in the tactile crate's terms (both put a cylinder's axis on local y).
-pub(crate) fn tactile_shape(shape: ObjectShape) -> locotouch_tactile::ObjectShape {
+pub fn tactile_shape(shape: ObjectShape) -> locotouch_tactile::ObjectShape {
     match shape {
         ObjectShape::Cylinder { radius_m, length_m } => locotouch_tactile::ObjectShape::Cylinder {
             radius_m: f64::from(radius_m),
@@ -836,13 +836,8 @@ impl TransportEnv {
 
     /// Leaks the configured crosstalk fraction of each row's and column's largest force.
     fn apply_crosstalk(&mut self) {
-        let (rows, cols) = (self.forces.rows(), self.forces.cols());
-        crate::discrepancy::add_crosstalk(
-            self.forces.force_n_mut(),
-            rows,
-            cols,
-            self.config.sensor_defects.crosstalk,
-        );
+        self.forces
+            .add_crosstalk(self.config.sensor_defects.crosstalk);
     }
 
     /// The chain's output with the dead lines cleared, into `self.masked`.

@@ -51,11 +51,12 @@
 //! # }
 //! ```
 
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
 mod action;
 #[cfg(feature = "sim")]
 mod batch;
 pub mod commands;
-pub mod discrepancy;
 #[cfg(feature = "policy")]
 pub mod distill;
 #[cfg(feature = "sim")]
@@ -82,3 +83,8 @@ pub use observation::{
     OBJECT_FRAME, ObjectFrame, ObservationBuilder, ObservationConfig, PROPRIO_FRAME, PROPRIO_TERMS,
     ProprioFrame,
 };
+
+/// The README's examples, compiled and run as doctests (they use every feature).
+#[cfg(all(doctest, feature = "policy"))]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

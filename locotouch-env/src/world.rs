@@ -187,6 +187,8 @@ pub struct PhysicsConfig {
     /// which pass about 2 cm from the back cover's sides, kept about 25 link pairs in the narrow
     /// phase and their speculative contacts in the solver every step (a quarter of the step).
     /// The object's pair with the ground gets `2 contact_prediction_m - self_contact_prediction_m`.
+    /// Per-pair distances need the rapier fork ([`RAPIER_BUILD`]): on the released rapier
+    /// every pair, link pairs included, is predicted over `contact_prediction_m`.
     pub self_contact_prediction_m: f32,
     /// Continuous collision detection: rapier sweeps every body that moves more than half its
     /// thinnest extent in a step against the fixed colliders (here the ground) and stops it at
@@ -197,7 +199,9 @@ pub struct PhysicsConfig {
     /// policy's actions about 12 of the 13 bodies counted as fast at every step, and their
     /// sweeps were a tenth of the physics step.
     pub continuous_collision: bool,
-    /// When the joint rows are built within a step. Default [`JointRowUpdate::OncePerStep`].
+    /// When the joint rows are built within a step. Default [`JointRowUpdate::OncePerStep`],
+    /// which needs the rapier fork ([`RAPIER_BUILD`]); the released rapier rebuilds them at
+    /// every substep whatever this says ([`PhysicsConfig::joint_rows_in_effect`]).
     pub joint_rows: JointRowUpdate,
 }
 
@@ -205,10 +209,54 @@ impl PhysicsConfig {
     /// The prediction margin of the ground's and the object's colliders, m: what they add to
     /// rapier's scene-wide distance (`self_contact_prediction_m`, the link pairs') so that every
     /// pair with them is predicted over `contact_prediction_m`.
+    #[cfg(rapier_patched)]
     fn ground_and_object_prediction_margin_m(&self) -> f32 {
         self.contact_prediction_m - self.self_contact_prediction_m
     }
+
+    /// rapier's scene-wide prediction distance, m: the link pairs' with the fork's
+    /// per-collider margins, every pair's (`contact_prediction_m`) on the released rapier.
+    fn scene_prediction_m(&self) -> f32 {
+        match RAPIER_BUILD {
+            RapierBuild::Patched => self.self_contact_prediction_m,
+            RapierBuild::Released => self.contact_prediction_m,
+        }
+    }
+
+    /// The joint-row scheme the world runs with this configuration: `joint_rows` on the
+    /// fork, [`JointRowUpdate::EverySubstep`] on the released rapier (which has only that).
+    pub fn joint_rows_in_effect(&self) -> JointRowUpdate {
+        match RAPIER_BUILD {
+            RapierBuild::Patched => self.joint_rows,
+            RapierBuild::Released => JointRowUpdate::EverySubstep,
+        }
+    }
 }
+
+/// Which rapier3d the world was compiled against. The task, the robot, the contacts and the
+/// solver settings are the same on both; the fork is faster and differs in two details that
+/// change the bits of a rollout, not the physics it models (docs/performance.md measures
+/// the shipped policies and the speed on both):
+/// - contact prediction: the fork predicts link-link pairs over `self_contact_prediction_m`
+///   and every pair with the ground or the object over `contact_prediction_m`; the release
+///   predicts every pair over `contact_prediction_m`;
+/// - joint rows: the fork builds them once per physics step (`PhysicsConfig::joint_rows`);
+///   the release rebuilds them at every substep ([`JointRowUpdate::EverySubstep`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RapierBuild {
+    /// rapier3d from crates.io, as `cargo add locotouch-env` gives it.
+    Released,
+    /// The fork in the repository's `third_party/rapier3d`, through a `[patch.crates-io]`
+    /// entry of the final workspace (detected at build time from the fork's `links` marker).
+    Patched,
+}
+
+/// The rapier3d this build of the crate uses.
+pub const RAPIER_BUILD: RapierBuild = if cfg!(rapier_patched) {
+    RapierBuild::Patched
+} else {
+    RapierBuild::Released
+};
 
 impl Default for PhysicsConfig {
     fn default() -> Self {
@@ -849,15 +897,19 @@ impl World {
         );
         // Contacts are predicted from `self_contact_prediction_m` (rapier's scene-wide distance)
         // between two links, and from `contact_prediction_m` in every pair with the ground or
-        // the object (their colliders' margins make up the difference).
-        let margin = config.ground_and_object_prediction_margin_m();
-        colliders[ground].set_prediction_margin(margin);
-        if let Some((_, c)) = object {
-            colliders[c].set_prediction_margin(margin);
+        // the object (their colliders' margins make up the difference). The released rapier
+        // has one distance for every pair: `contact_prediction_m`.
+        #[cfg(rapier_patched)]
+        {
+            let margin = config.ground_and_object_prediction_margin_m();
+            colliders[ground].set_prediction_margin(margin);
+            if let Some((_, c)) = object {
+                colliders[c].set_prediction_margin(margin);
+            }
         }
         let mut params = IntegrationParameters {
             dt: config.dt_s,
-            normalized_prediction_distance: config.self_contact_prediction_m,
+            normalized_prediction_distance: config.scene_prediction_m(),
             length_unit: 1.0,
             ..IntegrationParameters::default()
         };
@@ -865,7 +917,10 @@ impl World {
         if !config.continuous_collision {
             params.max_ccd_substeps = 0;
         }
-        params.refresh_joint_biases = config.joint_rows == JointRowUpdate::OncePerStep;
+        #[cfg(rapier_patched)]
+        {
+            params.refresh_joint_biases = config.joint_rows == JointRowUpdate::OncePerStep;
+        }
         // Recycled contact pairs keep their points while the pair moves less than 5 cm: stale
         // skin contacts and foot touchdowns (measured: the skin read 0.4 N of a 16 N object, and
         // impacts overshot the joint limits by 0.5 rad).
@@ -1058,6 +1113,7 @@ impl World {
             body,
             &mut self.state.bodies,
         );
+        #[cfg(rapier_patched)]
         self.state.colliders[collider]
             .set_prediction_margin(self.config.ground_and_object_prediction_margin_m());
         self.object = Some((body, collider));
@@ -1642,6 +1698,22 @@ pub(crate) fn rotation_from_wxyz(q: [f32; 4]) -> Rotation {
 /// The (w, x, y, z) components of a rapier rotation.
 pub(crate) fn wxyz(r: Rotation) -> [f32; 4] {
     [r.w, r.x, r.y, r.z]
+}
+
+/// Rotates `v` by the (w, x, y, z) quaternion `q` (normalized first), as the world does.
+pub fn rotate_wxyz(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
+    (rotation_from_wxyz(q) * Vector::from(v)).into()
+}
+
+/// The product `a * b` of two (w, x, y, z) quaternions (each normalized first).
+pub fn mul_wxyz(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
+    wxyz(rotation_from_wxyz(a) * rotation_from_wxyz(b))
+}
+
+/// The (w, x, y, z) attitude of roll `roll_rad` about x, then pitch `pitch_rad` about y
+/// (`R_y(pitch) R_x(roll)`, no yaw).
+pub fn wxyz_from_roll_pitch(roll_rad: f32, pitch_rad: f32) -> [f32; 4] {
+    wxyz(Rotation::from_rotation_y(pitch_rad) * Rotation::from_rotation_x(roll_rad))
 }
 
 fn set_body(bodies: &mut RigidBodySet, h: RigidBodyHandle, pose: Pose, v: Vector) {

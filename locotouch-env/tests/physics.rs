@@ -467,44 +467,6 @@ fn a_simulated_episode_records_in_the_recording_format_and_reads_back() {
 }
 
 #[test]
-fn a_fitted_sensor_model_loads_into_the_environment() {
-    use locotouch_env::SensorDefects;
-    use locotouch_env::discrepancy::{SensorEffect, SensorModel};
-    let objects = centred_cylinder();
-    let fitted = SensorModel::baseline()
-        .with(&SensorEffect::DeadRow { row: 9 })
-        .with(&SensorEffect::Latency { seconds: 0.03 });
-    let mut config = EnvConfig {
-        objects,
-        ..EnvConfig::default()
-    };
-    fitted.apply_to(&mut config).unwrap();
-    assert_eq!(config.signal_chain.latency_min_s, 0.03);
-    assert_eq!(
-        config.sensor_defects,
-        SensorDefects {
-            dead_rows: vec![9],
-            ..SensorDefects::default()
-        }
-    );
-    let mut env = TransportEnv::new(config, 21).unwrap();
-    let mut lit_row_8 = 0;
-    for _ in 0..15 {
-        env.step(&[0.0; 12]).unwrap();
-        let map = env.tactile_map();
-        assert!((0..13).all(|c| !map.get0(8, c)), "dead row 9 reads contact");
-        lit_row_8 += (0..13).filter(|c| map.get0(7, *c)).count();
-    }
-    // The cylinder presses rows 8 and 9 (see the patch test); row 8 still reads it.
-    assert!(lit_row_8 > 20, "row 8 lit {lit_row_8} times");
-    // What the environment's chain cannot carry is refused, not dropped.
-    let skewed = SensorModel::baseline().with(&SensorEffect::RowScanSkew {
-        seconds_per_row: 0.001,
-    });
-    assert!(skewed.apply_to(&mut EnvConfig::default()).is_err());
-}
-
-#[test]
 fn motor_commands_with_the_configured_gains_step_exactly_like_position_targets() {
     use locotouch_env::world::MotorCommand;
     let cfg = PhysicsConfig::default();

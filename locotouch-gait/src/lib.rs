@@ -38,6 +38,8 @@
 //!
 //! Leg order everywhere: FR, FL, RR, RL ([`Leg`]). Times in seconds.
 
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
 mod error;
 mod fsym;
 mod legs;
@@ -52,3 +54,8 @@ pub use reward::{
     TaskScore, TaskState,
 };
 pub use stats::{GaitRecorder, GaitStatistics, GaitSummary, PAIR_TOLERANCE_S};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -67,6 +67,8 @@
 //! The whole stack on a simulated robot is the workspace's `deploy` example
 //! (`cargo run --release --example deploy -- --robot sim`).
 
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
 mod deploy;
 mod echo_robot;
 mod error;
@@ -115,3 +117,8 @@ pub use tactile_loop::{
     SerialSensor, TactileConfig, TactileHandle, TactileReport, TactileSource, spawn_tactile,
 };
 pub use udp::{LinkError, LinkStats, STALE_RESYNC, UdpConfig, UdpLink};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -21,6 +21,8 @@
 //! # }
 //! ```
 
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
 mod actor_critic;
 pub mod checkpoint;
 mod dagger;
@@ -61,3 +63,8 @@ pub use runner::{
 };
 pub use student::{Memory, Student, StudentCache, StudentConfig, StudentRuntime};
 pub use tensor::{Par, Threads, gemm};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -337,6 +337,12 @@ impl TaxelForces {
         self.force_n.fill(0.0);
     }
 
+    /// Leaks `fraction` of each row's and column's largest force into its taxels (a
+    /// row-column readout's crosstalk; see [`add_crosstalk`]).
+    pub fn add_crosstalk(&mut self, fraction: f64) {
+        add_crosstalk(&mut self.force_n, self.rows, self.cols, fraction);
+    }
+
     /// Sum of all taxel forces, N.
     pub fn total_n(&self) -> f64 {
         self.force_n.iter().sum()
@@ -346,6 +352,26 @@ impl TaxelForces {
     pub fn threshold_into(&self, threshold_n: f64, out: &mut TaxelMap) {
         for (b, &f) in out.bits.iter_mut().zip(&self.force_n) {
             *b = f > threshold_n;
+        }
+    }
+}
+
+/// Matrix-wiring crosstalk on row-major forces: each taxel gains `fraction` of the largest force
+/// in its row or column (the larger of the two). Shared by the replay and `TransportEnv`.
+pub fn add_crosstalk(f: &mut [f64], rows: usize, cols: usize, fraction: f64) {
+    if fraction == 0.0 || f.len() != rows * cols {
+        return;
+    }
+    let row_max: Vec<f64> = f
+        .chunks(cols)
+        .map(|row| row.iter().copied().fold(0.0, f64::max))
+        .collect();
+    let col_max: Vec<f64> = (0..cols)
+        .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
+        .collect();
+    for r in 0..rows {
+        for c in 0..cols {
+            f[r * cols + c] += fraction * row_max[r].max(col_max[c]);
         }
     }
 }

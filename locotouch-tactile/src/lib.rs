@@ -36,6 +36,8 @@
 //! Taxel (r, c) is 1-based in the public API, row 1 at the front (+x), column 1 on the robot's
 //! left (+y); buffers are row-major.
 
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
 mod calibration;
 mod error;
 mod layout;
@@ -46,7 +48,7 @@ mod signal;
 
 pub use calibration::{FootprintEstimate, SlideSample, estimate_footprint};
 pub use error::{Result, TactileError};
-pub use layout::{SensorLayout, TaxelForces, TaxelMap};
+pub use layout::{SensorLayout, TaxelForces, TaxelMap, add_crosstalk};
 pub use model::{ContactPoint, ModelConfig, TactileModel, TaxelModel};
 pub use nalgebra;
 pub use replay::{ObjectShape, Placement, ReplayConfig, ReplayInfo, Replayer, pose_xyz_yaw};
@@ -57,3 +59,8 @@ pub use serial::{
     ReaderStats, SensorReader, SerialTransport, decode_frame,
 };
 pub use signal::{SignalChain, SignalChainConfig};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -8,7 +8,7 @@
 //! skins, every effect and pairs, negative controls, out-of-library effects).
 #![allow(clippy::unwrap_used)]
 
-use locotouch_env::discrepancy::{
+use locotouch_discrepancy::{
     CalibrationConfig, Diagnosis, DiagnosisConfig, SensorEffect, SensorModel, WorldTrace,
     calibrate, diagnose,
 };

@@ -18,7 +18,7 @@
 
 use std::path::{Path, PathBuf};
 
-use locotouch_env::discrepancy::{
+use locotouch_discrepancy::{
     DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, DynamicsReference,
     diagnose_dynamics, dynamics_reference,
 };
@@ -188,7 +188,7 @@ fn mujoco_confusion_table() {
 
 #[test]
 fn leg_odometry_follows_mujocos_base_velocity() {
-    use locotouch_env::discrepancy::{LegOdometryConfig, leg_odometry};
+    use locotouch_discrepancy::{LegOdometryConfig, leg_odometry};
     let frames = read(&committed("neg2_10s.jsonl"));
     let v = leg_odometry(&frames, 50.0, &LegOdometryConfig::default()).unwrap();
     let n = (frames.len() - 25) as f64;
@@ -233,7 +233,7 @@ fn without_a_recorded_base_velocity_leg_odometry_still_names_the_latency_and_the
     println!("{}", d.verdict);
     assert_eq!(
         d.base_velocity,
-        locotouch_env::discrepancy::BaseVelocitySource::LegOdometry
+        locotouch_discrepancy::BaseVelocitySource::LegOdometry
     );
     assert!(
         (d.model.actuator_latency_s - 0.025).abs() <= 0.0051,

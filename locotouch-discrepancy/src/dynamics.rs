@@ -14,16 +14,15 @@ use serde::{Deserialize, Serialize};
 
 use super::diagnose::mean;
 
-use crate::error::{EnvError, Result};
-use crate::recording::{RecordedFrame, RecordingHeader};
-use crate::world::{
+use crate::error::{DiscrepancyError, Result};
+use locotouch_env::recording::{RecordedFrame, RecordingHeader};
+use locotouch_env::world::{
     ContactReadout, MaterialCombine, ObjectShape, ObjectSpec, PhysicsConfig, World,
-    rotation_from_wxyz, wxyz,
 };
-use crate::{NUM_JOINTS, default_joint_pos};
+use locotouch_env::world::{mul_wxyz as quat_mul, rotate_wxyz as rotate};
+use locotouch_env::{NUM_JOINTS, default_joint_pos};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rapier3d::math::{Rotation, Vector};
 
 /// The dynamics model a rollout runs: the Go1 world with these changes. Defaults are the
 /// model file's robot (no actuator delay, its feet, foot friction 0.8, no added mass, its
@@ -125,7 +124,7 @@ impl DynamicsModel {
     /// This model carrying the object a recording's header names (its shape and mass; the
     /// surface stays this model's).
     pub fn with_recorded_object(&self, header: &RecordingHeader) -> Self {
-        let shape = crate::env::world_shape(header.object);
+        let shape = locotouch_env::env::world_shape(header.object);
         let mut m = self.clone();
         m.object.shape = shape;
         m.object.mass_kg = header.mass_kg as f32;
@@ -189,16 +188,6 @@ fn object_spec() -> ObjectSpec {
     }
 }
 
-/// Rotates `v` by the (w, x, y, z) quaternion `q`.
-fn rotate(q: [f32; 4], v: [f32; 3]) -> [f32; 3] {
-    (rotation_from_wxyz(q) * Vector::from(v)).into()
-}
-
-/// The product `a * b` of two (w, x, y, z) quaternions.
-fn quat_mul(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
-    wxyz(rotation_from_wxyz(a) * rotation_from_wxyz(b))
-}
-
 /// The fields a dynamics frame needs.
 #[derive(Clone)]
 struct DynFrame {
@@ -212,8 +201,8 @@ struct DynFrame {
     object_in_base: [f32; 7],
 }
 
-fn missing(frame: usize, field: &str) -> EnvError {
-    EnvError::Recording {
+fn missing(frame: usize, field: &str) -> DiscrepancyError {
+    DiscrepancyError::Recording {
         line: frame + 2,
         field: field.to_string(),
         message: "the dynamics tier needs this field in every frame".into(),
@@ -315,7 +304,7 @@ fn reset_to(world: &mut World, object: &ObjectSpec, f: &DynFrame) -> Result<()> 
     let g = f.gravity;
     let pitch = g[0].clamp(-1.0, 1.0).asin();
     let roll = (-g[1]).atan2(-g[2]);
-    let quat = wxyz(Rotation::from_rotation_y(pitch) * Rotation::from_rotation_x(roll));
+    let quat = locotouch_env::world::wxyz_from_roll_pitch(roll, pitch);
     world.place_robot([0.0, 0.0, 1.0], quat, &f.q, [0.0; 3])?;
     let feet_w = world.feet().map(|(p, _)| p);
     let z = 1.0 - ground_level(&feet_w, &world.foot_radii_m(), &f.foot_contact);
@@ -609,7 +598,7 @@ pub fn diagnose_dynamics(
         .filter(|&k| upright(&dyn_f[k]))
         .collect();
     if starts.len() < 4 {
-        return Err(EnvError::InvalidConfig {
+        return Err(DiscrepancyError::InvalidConfig {
             name: "recording length",
             value: dyn_f.len() as f64,
             reason: "needs at least four rollout segments",
@@ -982,7 +971,7 @@ pub fn generate_dynamics(
             &mut rng,
         ));
     }
-    let object = crate::env::tactile_shape(truth.object.shape);
+    let object = locotouch_env::env::tactile_shape(truth.object.shape);
     let header = RecordingHeader {
         sensor: "go1_back_17x13".into(),
         object,

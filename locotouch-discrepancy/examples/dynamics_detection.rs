@@ -7,15 +7,15 @@
 //! configuration, and prints one line per recording: the effect named first and the fitted
 //! parameter of the hidden effect's kind.
 //!
-//! `cargo run --release -p locotouch-env --example dynamics_detection -- EFFECT [seconds]
-//! [recordings] [threads] [tolerance]` with `EFFECT` in the report's form, for example
+//! `cargo run --release -p locotouch-discrepancy --features dynamics --example
+//! dynamics_detection -- EFFECT [seconds] [recordings] [threads] [tolerance]` with `EFFECT` in the report's form, for example
 //! `'{"name":"foot_compliance","parameters":{"early_touchdown_m":0.008}}'`; defaults 12 s,
 //! 15 recordings, 2 threads, tolerance 0 (in the parameter's unit: a recording counts as
 //! "within" when the hidden effect is named first and its parameter is within the tolerance).
 //! The same numbers whatever the thread count (each recording is diagnosed on its own). The
 //! last line is `named_first <k> of <n>, within <tolerance> <m> of <n>`.
 
-use locotouch_env::discrepancy::{
+use locotouch_discrepancy::{
     DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, diagnose_dynamics, generate_dynamics,
 };
 use rayon::prelude::*;

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fit::Agreement;
 use super::sensor::{SensorModel, SensorRenderer, WorldTrace};
-use crate::error::{EnvError, Result};
+use crate::error::{DiscrepancyError, Result};
 
 /// Settings of the calibration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -44,7 +44,7 @@ impl CalibrationConfig {
             if r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[1] > r[0] {
                 Ok(())
             } else {
-                Err(EnvError::InvalidConfig {
+                Err(DiscrepancyError::InvalidConfig {
                     name,
                     value: r[0],
                     reason: "needs 0 < low < high",
@@ -315,7 +315,7 @@ pub fn calibrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::discrepancy::{generate_measured, scripted_trace};
+    use crate::{generate_measured, scripted_trace};
     use locotouch_tactile::ObjectShape;
 
     /// 6 s of a scripted cylinder read by `skin` (recording `seed`): the trace, the maps and

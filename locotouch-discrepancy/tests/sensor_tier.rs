@@ -8,7 +8,7 @@
 //! footprint. Skins with other contact mechanics are `tests/tests/discrepancy_independent.rs`.
 #![allow(clippy::unwrap_used)]
 
-use locotouch_env::discrepancy::{
+use locotouch_discrepancy::{
     Diagnosis, DiagnosisConfig, EffectKind, SensorEffect, SensorModel, diagnose, generate_measured,
     scripted_trace,
 };

@@ -2,7 +2,7 @@
 
 use locotouch_tactile::TaxelMap;
 
-use crate::error::{EnvError, Result};
+use crate::error::{DiscrepancyError, Result};
 
 /// Counts of (simulated, measured) reading pairs over a series of maps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -50,7 +50,7 @@ impl Agreement {
     /// Counts the pairs of two equally long series of equally sized maps.
     pub fn of(sim: &[TaxelMap], measured: &[TaxelMap]) -> Result<Self> {
         if sim.len() != measured.len() {
-            return Err(EnvError::Size {
+            return Err(DiscrepancyError::Size {
                 what: "map series",
                 expected: sim.len(),
                 got: measured.len(),
@@ -59,7 +59,7 @@ impl Agreement {
         let mut a = Self::default();
         for (s, m) in sim.iter().zip(measured) {
             if s.bits().len() != m.bits().len() {
-                return Err(EnvError::Size {
+                return Err(DiscrepancyError::Size {
                     what: "map",
                     expected: s.bits().len(),
                     got: m.bits().len(),

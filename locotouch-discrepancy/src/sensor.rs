@@ -9,19 +9,19 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{EnvError, Result};
-use crate::recording::{RecordedFrame, RecordingHeader};
+use crate::error::{DiscrepancyError, Result};
+use locotouch_env::recording::{RecordedFrame, RecordingHeader};
 
-fn invalid(name: &'static str, value: f64, reason: &'static str) -> EnvError {
-    EnvError::InvalidConfig {
+fn invalid(name: &'static str, value: f64, reason: &'static str) -> DiscrepancyError {
+    DiscrepancyError::InvalidConfig {
         name,
         value,
         reason,
     }
 }
 
-fn tactile(e: TactileError) -> EnvError {
-    EnvError::Model(format!("tactile: {e}"))
+fn tactile(e: TactileError) -> DiscrepancyError {
+    DiscrepancyError::Tactile(e)
 }
 
 /// The sensor model a replay renders with: the paper's sensor model plus whatever effects were
@@ -252,13 +252,13 @@ impl SensorModel {
     }
 }
 
-#[cfg(feature = "sim")]
+#[cfg(feature = "dynamics")]
 impl SensorModel {
     /// Loads this model into a transport environment's configuration: footprint, threshold,
     /// flips (each way), a fixed latency, no threshold scatter, and the defects (dead lines,
     /// crosstalk). The environment's chain samples at its own rate. A row scan skew or a
     /// hysteresis has no place in the environment's signal chain and is an error, not dropped.
-    pub fn apply_to(&self, config: &mut crate::EnvConfig) -> Result<()> {
+    pub fn apply_to(&self, config: &mut locotouch_env::EnvConfig) -> Result<()> {
         let layout = SensorLayout::go1_back();
         let m = self.clone().validated(layout.rows, layout.cols)?;
         if m.row_scan_skew_s_per_row != 0.0 {
@@ -283,7 +283,7 @@ impl SensorModel {
         chain.flip_off_prob = m.flip_rate;
         chain.latency_min_s = m.latency_s;
         chain.latency_max_s = m.latency_s;
-        config.sensor_defects = crate::SensorDefects {
+        config.sensor_defects = locotouch_env::SensorDefects {
             dead_rows: m.dead_rows,
             dead_columns: m.dead_columns,
             crosstalk: m.crosstalk,
@@ -321,7 +321,7 @@ impl WorldTrace {
         object_in_base: Vec<Isometry3<f64>>,
     ) -> Result<Self> {
         if t_s.len() != object_in_base.len() {
-            return Err(EnvError::Size {
+            return Err(DiscrepancyError::Size {
                 what: "world trace poses",
                 expected: t_s.len(),
                 got: object_in_base.len(),
@@ -488,7 +488,7 @@ impl SensorRenderer {
                         .copy_from_slice(&self.scratch.force_n()[r * cols..(r + 1) * cols]);
                 }
             }
-            add_crosstalk(&mut f, rows, cols, self.model.crosstalk);
+            locotouch_tactile::add_crosstalk(&mut f, rows, cols, self.model.crosstalk);
             out.push(f);
         }
         Ok(out)
@@ -513,7 +513,7 @@ impl SensorRenderer {
         let mut out = Vec::with_capacity(forces.len());
         for f in forces {
             if f.len() != rows * cols {
-                return Err(EnvError::Size {
+                return Err(DiscrepancyError::Size {
                     what: "taxel forces",
                     expected: rows * cols,
                     got: f.len(),
@@ -570,30 +570,10 @@ impl SensorRenderer {
     }
 }
 
-/// Matrix-wiring crosstalk on row-major forces: each taxel gains `fraction` of the largest force
-/// in its row or column (the larger of the two). Shared by the replay and `TransportEnv`.
-pub(crate) fn add_crosstalk(f: &mut [f64], rows: usize, cols: usize, fraction: f64) {
-    if fraction == 0.0 || f.len() != rows * cols {
-        return;
-    }
-    let row_max: Vec<f64> = f
-        .chunks(cols)
-        .map(|row| row.iter().copied().fold(0.0, f64::max))
-        .collect();
-    let col_max: Vec<f64> = (0..cols)
-        .map(|c| (0..rows).map(|r| f[r * cols + c]).fold(0.0, f64::max))
-        .collect();
-    for r in 0..rows {
-        for c in 0..cols {
-            f[r * cols + c] += fraction * row_max[r].max(col_max[c]);
-        }
-    }
-}
-
 /// Mean fraction of the taxels that disagree per frame between two equally long map series.
 pub fn gap(a: &[TaxelMap], b: &[TaxelMap]) -> Result<f64> {
     if a.len() != b.len() {
-        return Err(EnvError::Size {
+        return Err(DiscrepancyError::Size {
             what: "map series",
             expected: a.len(),
             got: b.len(),
@@ -605,7 +585,7 @@ pub fn gap(a: &[TaxelMap], b: &[TaxelMap]) -> Result<f64> {
     let mut sum = 0.0;
     for (x, y) in a.iter().zip(b) {
         if x.bits().len() != y.bits().len() {
-            return Err(EnvError::Size {
+            return Err(DiscrepancyError::Size {
                 what: "map",
                 expected: x.bits().len(),
                 got: y.bits().len(),
@@ -843,7 +823,7 @@ mod tests {
 
     #[test]
     fn generated_recordings_round_trip_through_the_format() {
-        use crate::recording::{RecordingReader, RecordingWriter};
+        use locotouch_env::recording::{RecordingReader, RecordingWriter};
         let tr = trace();
         let truth = SensorModel::baseline().with(&SensorEffect::DeadColumn { column: 4 });
         let frames = generate_measured(&truth, &tr, 5).unwrap();

@@ -11,10 +11,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::NUM_JOINTS;
-use crate::error::{EnvError, Result};
-use crate::recording::RecordedFrame;
-use crate::world::{PhysicsConfig, World};
+use crate::error::{DiscrepancyError, Result};
+use locotouch_env::NUM_JOINTS;
+use locotouch_env::recording::RecordedFrame;
+use locotouch_env::world::{PhysicsConfig, World};
 
 /// Settings of the leg odometry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,7 +41,7 @@ impl Default for LegOdometryConfig {
 }
 
 fn need<T: Copy>(v: Option<T>, frame: usize, field: &str) -> Result<T> {
-    v.ok_or_else(|| EnvError::Recording {
+    v.ok_or_else(|| DiscrepancyError::Recording {
         line: frame + 2,
         field: field.to_string(),
         message: "leg odometry needs this field in every frame".into(),
@@ -64,14 +64,14 @@ pub fn leg_odometry(
     config: &LegOdometryConfig,
 ) -> Result<Vec<[f64; 3]>> {
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(EnvError::InvalidConfig {
+        return Err(DiscrepancyError::InvalidConfig {
             name: "rate_hz",
             value: rate_hz,
             reason: "must be finite and > 0",
         });
     }
     if !(config.time_constant_s.is_finite() && config.time_constant_s >= 0.0) {
-        return Err(EnvError::InvalidConfig {
+        return Err(DiscrepancyError::InvalidConfig {
             name: "time_constant_s",
             value: config.time_constant_s,
             reason: "must be finite and >= 0",
@@ -156,7 +156,7 @@ pub fn leg_odometry(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::discrepancy::{DynamicsModel, generate_dynamics};
+    use crate::{DynamicsModel, generate_dynamics};
 
     #[test]
     fn on_the_rapier_go1_stepping_in_place_leg_odometry_follows_the_true_velocity() {

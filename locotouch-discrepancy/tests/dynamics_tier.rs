@@ -2,7 +2,7 @@
 //! the generator runs the rapier Go1 under a truth model; the diagnosis sees only the frames.
 #![allow(clippy::unwrap_used)]
 
-use locotouch_env::discrepancy::{
+use locotouch_discrepancy::{
     DynamicsDiagnosis, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, diagnose_dynamics,
     generate_dynamics,
 };
@@ -145,4 +145,53 @@ fn lighter_rotors_are_named_as_rotor_inertia() {
     assert_eq!(names(&d).first(), Some(&"rotor_inertia"), "{}", d.verdict);
     assert!(d.model.armature_kg_m2 <= 0.005, "{}", d.verdict);
     assert!(!names(&d).contains(&"actuator_latency"), "{}", d.verdict);
+}
+
+#[test]
+fn a_fitted_sensor_model_loads_into_the_environment() {
+    use locotouch_discrepancy::{SensorEffect, SensorModel};
+    use locotouch_env::SensorDefects;
+    let objects = locotouch_env::ObjectDistribution {
+        radius_m: [0.05, 0.05],
+        length_m: [0.3, 0.3],
+        x_m: [0.0, 0.0],
+        y_m: [0.0, 0.0],
+        yaw_rad: [0.0, 0.0],
+        ..locotouch_env::ObjectDistribution::default()
+    };
+    let fitted = SensorModel::baseline()
+        .with(&SensorEffect::DeadRow { row: 9 })
+        .with(&SensorEffect::Latency { seconds: 0.03 });
+    let mut config = locotouch_env::EnvConfig {
+        objects,
+        ..locotouch_env::EnvConfig::default()
+    };
+    fitted.apply_to(&mut config).unwrap();
+    assert_eq!(config.signal_chain.latency_min_s, 0.03);
+    assert_eq!(
+        config.sensor_defects,
+        SensorDefects {
+            dead_rows: vec![9],
+            ..SensorDefects::default()
+        }
+    );
+    let mut env = locotouch_env::TransportEnv::new(config, 21).unwrap();
+    let mut lit_row_8 = 0;
+    for _ in 0..15 {
+        env.step(&[0.0; 12]).unwrap();
+        let map = env.tactile_map();
+        assert!((0..13).all(|c| !map.get0(8, c)), "dead row 9 reads contact");
+        lit_row_8 += (0..13).filter(|c| map.get0(7, *c)).count();
+    }
+    // The cylinder presses rows 8 and 9 (locotouch-env's patch test); row 8 still reads it.
+    assert!(lit_row_8 > 20, "row 8 lit {lit_row_8} times");
+    // What the environment's chain cannot carry is refused, not dropped.
+    let skewed = SensorModel::baseline().with(&SensorEffect::RowScanSkew {
+        seconds_per_row: 0.001,
+    });
+    assert!(
+        skewed
+            .apply_to(&mut locotouch_env::EnvConfig::default())
+            .is_err()
+    );
 }

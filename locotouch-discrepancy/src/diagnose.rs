@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::calibrate::{Calibration, CalibrationConfig};
 use super::fit::Agreement;
 use super::sensor::{SensorEffect, SensorModel, SensorRenderer, WorldTrace};
-use crate::error::{EnvError, Result};
+use crate::error::{DiscrepancyError, Result};
 
 /// The kinds of sensor effect the library offers (each with its parameter grid).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -620,14 +620,14 @@ pub(super) fn split(
     block_s: f64,
 ) -> Result<(Vec<usize>, Vec<usize>)> {
     if measured.len() != trace.len() {
-        return Err(EnvError::Size {
+        return Err(DiscrepancyError::Size {
             what: "measured maps",
             expected: trace.len(),
             got: measured.len(),
         });
     }
     if !(block_s > 0.0 && block_s.is_finite()) {
-        return Err(EnvError::InvalidConfig {
+        return Err(DiscrepancyError::InvalidConfig {
             name: "block_s",
             value: block_s,
             reason: "must be > 0",
@@ -635,7 +635,7 @@ pub(super) fn split(
     }
     let layout = locotouch_tactile::SensorLayout::go1_back();
     if let Some(m) = measured.iter().find(|m| m.bits().len() != layout.len()) {
-        return Err(EnvError::Size {
+        return Err(DiscrepancyError::Size {
             what: "measured map",
             expected: layout.len(),
             got: m.bits().len(),
@@ -651,7 +651,7 @@ pub(super) fn split(
         }
     }
     if fit_frames.is_empty() || holdout_frames.is_empty() {
-        return Err(EnvError::InvalidConfig {
+        return Err(DiscrepancyError::InvalidConfig {
             name: "recording length",
             value: trace.t_s.last().copied().unwrap_or(0.0) - t_start,
             reason: "needs at least two blocks (fit and held out)",
