@@ -127,11 +127,12 @@ fn main() -> Result<(), Error> {
     let b = &table.balance;
     let t = &table.transport;
     println!(
-        "policy {} ({}) on {task_name}, {} + {} trajectories, {secs:.0} s",
+        "policy {} ({}) on {task_name}, {} + {} trajectories, {secs:.0} s, rapier3d {:?}",
         args.model.display(),
         kind,
         b.trajectories,
-        t.trajectories
+        t.trajectories,
+        locotouch_env::world::RAPIER_BUILD
     );
     println!("| B-5s | B-10s | T-5s | T-10s |");
     println!("|---|---|---|---|");
@@ -168,6 +169,10 @@ fn main() -> Result<(), Error> {
         o.insert("policy".into(), args.model.display().to_string().into());
         o.insert("task".into(), task_name.into());
         o.insert("seconds".into(), secs.into());
+        o.insert(
+            "rapier".into(),
+            format!("{:?}", locotouch_env::world::RAPIER_BUILD).into(),
+        );
         if args.gait {
             o.insert("gait".into(), gait.to_json()?);
         }
@@ -200,6 +205,7 @@ fn main() -> Result<(), Error> {
             .create(true)
             .append(true)
             .open(md)?;
+        let rapier = locotouch_env::world::RAPIER_BUILD;
         if new {
             writeln!(
                 f,
@@ -210,7 +216,7 @@ fn main() -> Result<(), Error> {
         }
         writeln!(
             f,
-            "| `{}` ({kind}) | {} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.3} m/s, {:.3} \
+            "| `{}` ({kind}, rapier3d {rapier:?}) | {} | {:.2} % | {:.2} % | {:.2} % | {:.2} % | {:.3} m/s, {:.3} \
              rad/s ({:.3}, {:.3}) | {secs:.0} |",
             args.model.display(),
             t.trajectories,

@@ -14,7 +14,7 @@ root=$(pwd)
 src=$root/target/released-src
 rm -rf "$src"
 mkdir -p "$src"
-tar -C "$root" --exclude=./target --exclude=./.git --exclude=./out --exclude=./runs -cf - . | tar -C "$src" -xf -
+tar -C "$root" --exclude=./target --exclude=./.git --exclude=./out --exclude=./runs -cf - . | tar -C "$src" -xmf -
 # Drop the [patch.crates-io] table (to the next table or the end of the file).
 awk '/^\[patch\.crates-io\]/ {skip = 1; next} /^\[/ {skip = 0} !skip' "$root/Cargo.toml" > "$src/Cargo.toml"
 examples=("$@")

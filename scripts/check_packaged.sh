@@ -1,16 +1,20 @@
 #!/usr/bin/env bash
 # The crates as crates.io would serve them. Packages every publishable crate (`cargo package
-# --workspace`), lists what each .crate holds and its size, unpacks them into a scratch
-# workspace that has no [patch] for rapier3d or private-gemm-x86 (only for the locotouch crates
-# themselves, which a registry would serve), and there builds every packaged crate with all its
-# features and runs its unit tests against the crates.io dependencies alone.
+# --workspace`), lists what each .crate holds and its size, unpacks them side by side, and
+# builds and runs the consumer program (tests/consumer: a BatchEnv stepped, the shipped teacher
+# evaluated, the simulated Go1 driven over UDP, a recording diagnosed) against the unpacked
+# packages, with no [patch] anywhere: the packages' normalized manifests name each other by
+# version, and this script adds the path of the unpacked sibling beside each such version (what
+# a registry serving these files would resolve to); every other dependency, rapier3d and
+# private-gemm-x86 included, comes from crates.io.
 #
-#   scripts/check_packaged.sh            # what .ci/run runs
-#   LIST_ONLY=1 scripts/check_packaged.sh  # package and list only
+#   scripts/check_packaged.sh             # what .ci/run runs
+#   LIST_ONLY=1 scripts/check_packaged.sh # package and list only
+#   FULL=1 scripts/check_packaged.sh      # also every packaged crate's unit tests and
+#                                         # locotouch-env's physics tests, on the release
 #
-# Writes target/packaged/contents.txt (every file of every .crate with its size). The scratch
-# workspace shares the repository's target directory, so the dependencies the consumer program
-# (tests/consumer) built are reused.
+# Writes target/packaged/contents.txt (every file of every .crate with its size). Builds into
+# the repository's target directory (CARGO_TARGET_DIR to change it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -18,8 +22,14 @@ target=${CARGO_TARGET_DIR:-$root/target}
 scratch=$target/packaged
 version=$(sed -n 's/^version = "\(.*\)"$/\1/p' Cargo.toml | head -1)
 
-rm -rf "$target/package"/*.crate
-cargo package --workspace --no-verify --allow-dirty --quiet
+# The publishable members (`publish` not false): cargo package would pack the others too.
+mapfile -t publishable < <(cargo metadata --no-deps --format-version 1 | python3 -c '
+import json, sys
+for p in json.load(sys.stdin)["packages"]:
+    if p.get("publish") is None:
+        print(p["name"])')
+rm -f "$target/package"/*.crate
+cargo package --no-verify --allow-dirty --quiet $(printf -- '-p %s ' "${publishable[@]}")
 rm -rf "$scratch"
 mkdir -p "$scratch"
 crates=()
@@ -27,7 +37,8 @@ crates=()
 for file in "$target"/package/*-"$version".crate; do
   name=$(basename "$file" "-$version.crate")
   crates+=("$name")
-  tar xzf "$file" -C "$scratch"
+  # Current times, not the .crate's fixed ones: a rebuild must see a changed source.
+  tar xzmf "$file" -C "$scratch"
   {
     printf '== %s: %s bytes compressed, %s files, %s bytes unpacked\n' "$name" \
       "$(stat -c %s "$file")" "$(tar tzf "$file" | wc -l)" \
@@ -36,34 +47,50 @@ for file in "$target"/package/*-"$version".crate; do
   } >> "$scratch/contents.txt"
 done
 grep '^==' "$scratch/contents.txt"
+# crates.io refuses a .crate over 10 MB.
+for file in "$target"/package/*-"$version".crate; do
+  if [ "$(stat -c %s "$file")" -gt 10000000 ]; then
+    echo "$(basename "$file") is over crates.io's 10 MB limit" >&2
+    exit 1
+  fi
+done
 [ -n "${LIST_ONLY:-}" ] && exit 0
 
-# The scratch workspace: the unpacked crates as members; only the locotouch crates patched
-# (they are not on crates.io yet; a registry would serve exactly these files).
-{
-  echo '[workspace]'
-  echo 'resolver = "3"'
-  printf 'members = ['
-  for c in "${crates[@]}"; do printf '"%s-%s", ' "$c" "$version"; done
-  echo ']'
-  echo
-  echo '[patch.crates-io]'
-  for c in "${crates[@]}"; do printf '%s = { path = "%s-%s" }\n' "$c" "$c" "$version"; done
-  echo
-  echo '[profile.dev]'
-  echo 'opt-level = 1'
-  echo '[profile.dev.package."*"]'
-  echo 'opt-level = 3'
-} > "$scratch/Cargo.toml"
-cp Cargo.lock "$scratch/Cargo.lock"
-
-cd "$scratch"
-export CARGO_TARGET_DIR="$target"
-if grep -q 'path = "third_party' Cargo.toml; then
-  echo "the scratch workspace patches a third-party crate" >&2
+# Each unpacked package finds its locotouch siblings by path (they are not on crates.io yet).
+for c in "${crates[@]}"; do
+  sed -i -E "s#^\[((dev-|build-)?dependencies)\.(locotouch-[a-z0-9-]+)\]\$#&\npath = \"../\3-$version\"#" \
+    "$scratch/$c-$version/Cargo.toml"
+done
+if grep -rl 'third_party' "$scratch"/*/Cargo.toml; then
+  echo "a packaged manifest points into the repository" >&2
   exit 1
 fi
-cargo build --workspace --all-features
+
+# The consumer, pointed at the unpacked packages.
+cp -r tests/consumer "$scratch/consumer"
+sed -i -E "s#path = \"\.\./\.\./(locotouch-[a-z0-9-]+)\"#path = \"../\1-$version\"#" \
+  "$scratch/consumer/Cargo.toml"
+if grep -q '^\[patch' "$scratch/consumer/Cargo.toml"; then
+  echo "the consumer must not patch anything" >&2
+  exit 1
+fi
+cd "$scratch/consumer"
+export CARGO_TARGET_DIR="$target"
+cargo run
 # Which rapier3d the packaged world got: the release, from crates.io.
-cargo tree -p locotouch-env --all-features -e normal -i rapier3d --depth 0
-cargo test --workspace --all-features --lib
+cargo tree -e normal -i rapier3d --depth 0
+
+if [ -n "${FULL:-}" ]; then
+  # Each package its own workspace, built as this repository builds its tests.
+  for c in "${crates[@]}"; do
+    printf '\n[workspace]\n\n[profile.dev]\nopt-level = 1\n\n[profile.dev.package."*"]\nopt-level = 3\n' \
+      >> "$scratch/$c-$version/Cargo.toml"
+  done
+  for c in "${crates[@]}"; do
+    (cd "$scratch/$c-$version" && cargo test --all-features --lib)
+  done
+  # The physics contract on the released rapier (the robot stands 10 s, contact forces sum to
+  # the weight, joint and torque limits hold over 10^5 random steps, the skin reads the object,
+  # the rotor inertia acts as MuJoCo's armature...): the tests the fork passes in the workspace.
+  (cd "$scratch/locotouch-env-$version" && cargo test --all-features --test physics)
+fi

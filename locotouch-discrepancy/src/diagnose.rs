@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use super::calibrate::{Calibration, CalibrationConfig};
 use super::fit::Agreement;
-use super::sensor::{SensorEffect, SensorModel, SensorRenderer, WorldTrace};
+use super::sensor::{ForceTimeline, SensorEffect, SensorModel, SensorRenderer, WorldTrace};
 use crate::error::{DiscrepancyError, Result};
 
 /// The kinds of sensor effect the library offers (each with its parameter grid).
@@ -858,7 +858,7 @@ pub fn diagnose(
         // place, so that a parameter error of one effect is not absorbed by the next; then the
         // calibration again with the effects in place.
         for i in 0..effects.len() {
-            refine_accepted(&base_model, &mut effects, i, &data)?;
+            refine_accepted(&base_model, &mut effects, i, &data, None)?;
         }
         if recalibrates {
             recalibrate(&mut base_model, &effects, &nominal, &data, config)?;
@@ -897,24 +897,46 @@ pub fn diagnose(
         }
         let mean_row0 = if rows_n > 0.0 { rows_sum / rows_n } else { 0.0 };
         let l_now = counts(&current, measured, &data.fit_frames).log_likelihood();
-        let mut best: Option<(f64, Vec<SensorEffect>, Vec<TaxelMap>)> = None;
-        for (_, skew) in EffectKind::RowScanSkew.grid(&model, rows, cols, rate_hz) {
-            let SensorEffect::RowScanSkew { seconds_per_row } = skew else {
-                continue;
-            };
-            let mut trial = effects.clone();
-            let rest = (lat - seconds_per_row * mean_row0).max(0.0);
-            trial[li] = SensorEffect::Latency {
-                seconds: rest.max(1e-4),
-            };
-            trial.push(skew);
-            for _ in 0..2 {
-                for j in 0..trial.len() {
-                    refine_accepted(&base_model, &mut trial, j, &data)?;
+        // The pairs' parameters are refitted on a force timeline of the current footprint
+        // (every read time of every latency and skew an interpolation, not a replay: a skew
+        // replays each frame once per row); each refitted pair is then rendered exactly, and
+        // the comparison and the verdict use the exact maps. The skews are tried in parallel
+        // and compared in grid order (the first best wins).
+        let skews = EffectKind::RowScanSkew.grid(&model, rows, cols, rate_hz);
+        let max_skew = skews.iter().map(|&(x, _)| x).fold(0.0f64, f64::max);
+        // Refits scale each parameter by at most 1.25 a pass, two passes; reads beyond the
+        // lead replay.
+        let lead_s = 1.25f64.powi(2) * (lat + (rows - 1) as f64 * max_skew) + 1.0 / rate_hz;
+        let timeline = SensorRenderer::new(base_model.with_all(&effects))?.timeline(
+            trace,
+            lead_s,
+            TIMELINE_STEP_FRAMES / rate_hz,
+        )?;
+        let trials = skews
+            .par_iter()
+            .filter_map(|&(_, skew)| match skew {
+                SensorEffect::RowScanSkew { seconds_per_row } => Some((skew, seconds_per_row)),
+                _ => None,
+            })
+            .map(|(skew, seconds_per_row)| {
+                let mut trial = effects.clone();
+                let rest = (lat - seconds_per_row * mean_row0).max(0.0);
+                trial[li] = SensorEffect::Latency {
+                    seconds: rest.max(1e-4),
+                };
+                trial.push(skew);
+                for _ in 0..2 {
+                    for j in 0..trial.len() {
+                        refine_accepted(&base_model, &mut trial, j, &data, Some(&timeline))?;
+                    }
                 }
-            }
-            let maps = render(&base_model.with_all(&trial), trace)?;
-            let l = counts(&maps, measured, &data.fit_frames).log_likelihood();
+                let maps = render(&base_model.with_all(&trial), trace)?;
+                let l = counts(&maps, measured, &data.fit_frames).log_likelihood();
+                Ok((l, trial, maps))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mut best: Option<(f64, Vec<SensorEffect>, Vec<TaxelMap>)> = None;
+        for (l, trial, maps) in trials {
             if best.as_ref().is_none_or(|b| l > b.0) {
                 best = Some((l, trial, maps));
             }
@@ -946,27 +968,34 @@ pub fn diagnose(
     // gap rises by more than twice its standard error. The weakest failing one goes first.
     let mut dropped = Vec::new();
     loop {
+        // Each removal is refitted in parallel; they are compared in effect order.
+        let removals = (0..effects.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut others: Vec<SensorEffect> = effects
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != i)
+                    .map(|(_, e)| *e)
+                    .collect();
+                // The others and the calibration refitted without it (a latency takes back
+                // what a skew or a hysteresis had taken; each pass searches +-20 %).
+                let mut base = base_model.clone();
+                for pass in 0..3 {
+                    for j in 0..others.len() {
+                        refine_accepted(&base, &mut others, j, &data, None)?;
+                    }
+                    if recalibrates && pass < 2 {
+                        recalibrate(&mut base, &others, &nominal, &data, config)?;
+                    }
+                }
+                let without = render(&base.with_all(&others), trace)?;
+                let (gain, se) = paired_gain(&without, &current, &data);
+                Ok((gain, se, others, base))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let mut weakest: Option<(usize, f64, f64, Vec<SensorEffect>, SensorModel)> = None;
-        for i in 0..effects.len() {
-            let mut others: Vec<SensorEffect> = effects
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, e)| *e)
-                .collect();
-            // The others and the calibration refitted without it (a latency takes back what
-            // a skew or a hysteresis had taken; each pass searches +-20 %).
-            let mut base = base_model.clone();
-            for pass in 0..3 {
-                for j in 0..others.len() {
-                    refine_accepted(&base, &mut others, j, &data)?;
-                }
-                if recalibrates && pass < 2 {
-                    recalibrate(&mut base, &others, &nominal, &data, config)?;
-                }
-            }
-            let without = render(&base.with_all(&others), trace)?;
-            let (gain, se) = paired_gain(&without, &current, &data);
+        for (i, (gain, se, others, base)) in removals.into_iter().enumerate() {
             if gain <= 2.0 * se
                 && weakest
                     .as_ref()
@@ -1212,6 +1241,10 @@ fn bootstrap_critical(
     (quantile * 1.2 + 2.0).max(CHI2_1_P001)
 }
 
+/// Node spacing of the force timeline the latency-versus-skew refits read, in frames: the
+/// skew grid's step (a twentieth of a frame per row), so the grid's read times fall on nodes.
+const TIMELINE_STEP_FRAMES: f64 = 0.05;
+
 /// The 0.1 % upper point of chi^2 with one degree of freedom.
 const CHI2_1_P001: f64 = 10.83;
 
@@ -1253,6 +1286,7 @@ fn refine_accepted(
     effects: &mut [SensorEffect],
     i: usize,
     data: &Data,
+    timeline: Option<&ForceTimeline>,
 ) -> Result<()> {
     let original = effects[i];
     if scaled(&original, 1.0).is_none() {
@@ -1263,7 +1297,11 @@ fn refine_accepted(
             return Ok(f64::NEG_INFINITY);
         };
         effects[i] = e;
-        let maps = render(&base.with_all(effects.iter()), data.trace)?;
+        let model = base.with_all(effects.iter());
+        let maps = match timeline {
+            Some(tl) => SensorRenderer::new(model)?.render_noise_free_with(data.trace, tl)?,
+            None => render(&model, data.trace)?,
+        };
         Ok(counts(&maps, data.measured, &data.fit_frames).log_likelihood())
     };
     let phi = 0.5 * (5f64.sqrt() - 1.0);

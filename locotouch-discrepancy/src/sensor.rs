@@ -7,6 +7,7 @@ use locotouch_tactile::{
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DiscrepancyError, Result};
@@ -410,6 +411,56 @@ fn lowest_z(shape: &ObjectShape, pose: &Isometry3<f64>) -> f64 {
 /// Gap between the skin and the object's lowest point above which the object is airborne, m.
 const CONTACT_GAP_M: f64 = 0.001;
 
+/// Taxel forces of one footprint (before crosstalk) on a uniform time grid. A search over
+/// timing effects (latency, row scan skew) renders hundreds of models that differ only in when
+/// each row is read; with a timeline each read is an interpolation instead of a replay (a skew
+/// replays every frame once per row). Linear in time between nodes, exact at them.
+#[derive(Debug, Clone)]
+pub(crate) struct ForceTimeline {
+    footprint: (u64, u64),
+    t0_s: f64,
+    dt_s: f64,
+    n: usize,
+    taxels: usize,
+    forces_n: Vec<f64>,
+}
+
+impl ForceTimeline {
+    /// Whether `model` has the footprint the timeline was rendered with.
+    fn has_footprint_of(&self, model: &SensorModel) -> bool {
+        self.footprint == (model.footprint_x_m.to_bits(), model.footprint_y_m.to_bits())
+    }
+
+    /// Writes the forces of taxels `range` at `t` into `out`; false when `t` is outside.
+    fn interpolate(&self, t: f64, range: std::ops::Range<usize>, out: &mut [f64]) -> bool {
+        let x = (t - self.t0_s) / self.dt_s;
+        if x.is_nan() || x < 0.0 {
+            return false;
+        }
+        let mut i = x.floor() as usize;
+        let mut w = x - i as f64;
+        // Within rounding of a node: the node itself.
+        if w > 1.0 - 1e-6 {
+            (i, w) = (i + 1, 0.0);
+        } else if w < 1e-6 {
+            w = 0.0;
+        }
+        if i >= self.n || (w > 0.0 && i + 1 >= self.n) {
+            return false;
+        }
+        let a = &self.forces_n[i * self.taxels..(i + 1) * self.taxels][range.clone()];
+        if w == 0.0 {
+            out.copy_from_slice(a);
+        } else {
+            let b = &self.forces_n[(i + 1) * self.taxels..(i + 2) * self.taxels][range];
+            for ((o, x), y) in out.iter_mut().zip(a).zip(b) {
+                *o = x + w * (y - x);
+            }
+        }
+        true
+    }
+}
+
 /// Renders maps of a world trace under a [`SensorModel`], in a fixed stage order: geometry
 /// (pose at the row's read time, footprint), forces (Winkler-bed replay), crosstalk, threshold
 /// with hysteresis, dead lines, then (for [`SensorRenderer::render`]) flips.
@@ -472,26 +523,120 @@ impl SensorRenderer {
     }
 
     /// Taxel forces of every frame (after the timing stages and crosstalk), N, row-major.
+    ///
+    /// Frames render in parallel chunks (rayon), each on its own copy of the replayer's
+    /// scratch; a frame's forces depend on its time alone, so the thread count changes no bit.
     pub fn render_forces(&mut self, trace: &WorldTrace) -> Result<Vec<Vec<f64>>> {
+        self.render_forces_with(trace, None)
+    }
+
+    fn render_forces_with(
+        &self,
+        trace: &WorldTrace,
+        timeline: Option<&ForceTimeline>,
+    ) -> Result<Vec<Vec<f64>>> {
+        const FRAMES_PER_TASK: usize = 32;
+        let timeline = timeline.filter(|tl| tl.has_footprint_of(&self.model));
+        let chunks = trace
+            .t_s
+            .par_chunks(FRAMES_PER_TASK)
+            .map(|times| {
+                let mut renderer = self.clone();
+                times
+                    .iter()
+                    .map(|&t| renderer.frame_forces(trace, t, timeline))
+                    .collect::<Result<Vec<_>>>()
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(chunks.into_iter().flatten().collect())
+    }
+
+    /// The taxel forces of the frame read at `t` (after the timing stages and crosstalk);
+    /// read times inside `timeline` interpolate it, the others replay.
+    fn frame_forces(
+        &mut self,
+        trace: &WorldTrace,
+        t: f64,
+        timeline: Option<&ForceTimeline>,
+    ) -> Result<Vec<f64>> {
         let (rows, cols) = (self.layout.rows, self.layout.cols);
-        let mut out = Vec::with_capacity(trace.len());
-        for &t in &trace.t_s {
-            let t0 = t - self.model.latency_s;
-            let mut f = vec![0.0; rows * cols];
-            if self.model.row_scan_skew_s_per_row == 0.0 {
-                self.forces_at(trace, t0)?;
-                f.copy_from_slice(self.scratch.force_n());
+        let t0 = t - self.model.latency_s;
+        let mut f = vec![0.0; rows * cols];
+        let skew = self.model.row_scan_skew_s_per_row;
+        // Rows read at one time go together (all of them without a skew).
+        let groups = if skew == 0.0 { 1 } else { rows };
+        let per_group = rows / groups * cols;
+        for g in 0..groups {
+            let tg = t0 - g as f64 * skew;
+            let range = if groups == 1 {
+                0..rows * cols
             } else {
-                for r in 0..rows {
-                    self.forces_at(trace, t0 - r as f64 * self.model.row_scan_skew_s_per_row)?;
-                    f[r * cols..(r + 1) * cols]
-                        .copy_from_slice(&self.scratch.force_n()[r * cols..(r + 1) * cols]);
-                }
+                g * per_group..(g + 1) * per_group
+            };
+            if timeline.is_some_and(|tl| tl.interpolate(tg, range.clone(), &mut f[range.clone()])) {
+                continue;
             }
-            locotouch_tactile::add_crosstalk(&mut f, rows, cols, self.model.crosstalk);
-            out.push(f);
+            self.forces_at(trace, tg)?;
+            f[range.clone()].copy_from_slice(&self.scratch.force_n()[range]);
         }
-        Ok(out)
+        locotouch_tactile::add_crosstalk(&mut f, rows, cols, self.model.crosstalk);
+        Ok(f)
+    }
+
+    /// The forces of this renderer's footprint (before crosstalk) at every `dt_s` from
+    /// `lead_s` before the trace's first frame to its last, for renders at many timings
+    /// ([`SensorRenderer::render_noise_free_with`]).
+    pub(crate) fn timeline(
+        &self,
+        trace: &WorldTrace,
+        lead_s: f64,
+        dt_s: f64,
+    ) -> Result<ForceTimeline> {
+        let (Some(&first), Some(&last)) = (trace.t_s.first(), trace.t_s.last()) else {
+            return Err(invalid("t_s", 0.0, "a timeline needs frames"));
+        };
+        if !(dt_s.is_finite() && dt_s > 0.0 && lead_s.is_finite() && lead_s >= 0.0) {
+            return Err(invalid("dt_s", dt_s, "must be > 0 with a finite lead >= 0"));
+        }
+        let t0_s = first - lead_s;
+        let n = ((last - t0_s) / dt_s).ceil() as usize + 1;
+        let taxels = self.layout.rows * self.layout.cols;
+        let nodes: Vec<usize> = (0..n).collect();
+        let chunks = nodes
+            .par_chunks(64)
+            .map(|idx| {
+                let mut renderer = self.clone();
+                let mut out = Vec::with_capacity(idx.len() * taxels);
+                for &i in idx {
+                    renderer.forces_at(trace, t0_s + i as f64 * dt_s)?;
+                    out.extend_from_slice(renderer.scratch.force_n());
+                }
+                Ok(out)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(ForceTimeline {
+            footprint: (
+                self.model.footprint_x_m.to_bits(),
+                self.model.footprint_y_m.to_bits(),
+            ),
+            t0_s,
+            dt_s,
+            n,
+            taxels,
+            forces_n: chunks.concat(),
+        })
+    }
+
+    /// [`SensorRenderer::render_noise_free`] reading `timeline` where it has this model's
+    /// footprint and the read time (linear in time between its nodes; exact at them), and
+    /// replaying elsewhere.
+    pub(crate) fn render_noise_free_with(
+        &self,
+        trace: &WorldTrace,
+        timeline: &ForceTimeline,
+    ) -> Result<Vec<TaxelMap>> {
+        let forces = self.render_forces_with(trace, Some(timeline))?;
+        self.maps_from_forces(&forces, self.model.threshold_n)
     }
 
     /// The noise-free maps of every frame of `trace` (every stage but the flips).
@@ -718,6 +863,56 @@ mod tests {
             1,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_force_timeline_renders_timing_effects_as_the_replay_does() {
+        let trace = trace();
+        let rate_hz = 100.0;
+        let base = SensorModel::baseline();
+        let timeline = SensorRenderer::new(base.clone())
+            .unwrap()
+            .timeline(&trace, 0.12, 0.05 / rate_hz)
+            .unwrap();
+        let mut disagree = Vec::new();
+        for (latency_s, skew_s) in [(0.0, 0.0), (0.02, 0.0), (0.0, 0.002), (0.0123, 0.0017)] {
+            let model = SensorModel {
+                latency_s,
+                row_scan_skew_s_per_row: skew_s,
+                ..base.clone()
+            };
+            let exact = SensorRenderer::new(model.clone())
+                .unwrap()
+                .render_noise_free(&trace)
+                .unwrap();
+            let fast = SensorRenderer::new(model.clone())
+                .unwrap()
+                .render_noise_free_with(&trace, &timeline)
+                .unwrap();
+            disagree.push(gap(&exact, &fast).unwrap());
+            let on = exact.iter().map(|m| m.count_active()).sum::<usize>();
+            assert!(on > 1000, "{on} readings on");
+        }
+        println!("disagreeing readings, timeline vs replay: {disagree:?}");
+        // Read times on the timeline's nodes (the frames themselves, a whole number of node
+        // steps of latency or skew) are the replay's to the bit; between nodes, linear in time.
+        assert_eq!(disagree[0], 0.0, "{disagree:?}");
+        assert!(disagree.iter().all(|&g| g < 2e-4), "{disagree:?}");
+        // Another footprint is not the timeline's: it replays, to the bit.
+        let wide = base.with(&SensorEffect::ContactSpread {
+            footprint_x_m: 0.02,
+            footprint_y_m: 0.02,
+        });
+        assert_eq!(
+            SensorRenderer::new(wide.clone())
+                .unwrap()
+                .render_noise_free_with(&trace, &timeline)
+                .unwrap(),
+            SensorRenderer::new(wide)
+                .unwrap()
+                .render_noise_free(&trace)
+                .unwrap()
+        );
     }
 
     #[test]

@@ -26,6 +26,17 @@
 //! default is no armature, as the authors' IsaacLab training (armature 0), so training is
 //! unchanged; the discrepancy workflow's dynamics tier, which models a real Go1, uses the model
 //! file's 0.01 kg m^2.
+//!
+//! ## rapier3d: the release and the fork
+//! The world builds on the released rapier3d 0.36 (what `cargo add locotouch-env` gives) and
+//! on the repository's fork of it (`third_party/rapier3d`, an upstream patch series), which a
+//! final workspace opts into with a `[patch.crates-io]` entry. The build script detects the
+//! fork by its `links` marker; [`RAPIER_BUILD`] says which one this build has. On the fork
+//! the world predicts link-link contacts over `self_contact_prediction_m` and builds joint
+//! rows once per physics step ([`PhysicsConfig::joint_rows`]); on the release every pair is
+//! predicted over `contact_prediction_m` and the rows are rebuilt every substep
+//! ([`PhysicsConfig::joint_rows_in_effect`]). The task, the robot, the contacts and the solver
+//! are the same; the rollouts' bits, and the speed, differ.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -1913,19 +1924,22 @@ mod tests {
         let self_pairs = pairs.iter().filter(|&&(a, b)| robot(a) && robot(b)).count();
         // The thighs' and the cover's AABBs overlap (their pairs stay, with no points).
         assert!(self_pairs > 10, "{self_pairs} self pairs");
-        // Every foot pairs with the ground; the trunk, well above it, does not.
+        // Every foot pairs with the ground; the trunk, well above it, does not on the fork
+        // (the ground half-space's exact AABB, its change 6), and does on the release (parry
+        // gives a half-space an AABB of all of space).
+        let with_ground = |c: ColliderHandle| {
+            pairs
+                .iter()
+                .any(|&p| p == (c, w.ground) || p == (w.ground, c))
+        };
         for f in w.feet {
-            assert!(
-                pairs
-                    .iter()
-                    .any(|&p| p == (f, w.ground) || p == (w.ground, f))
-            );
+            assert!(with_ground(f));
         }
         for &c in &w.base_colliders {
-            assert!(
-                !pairs
-                    .iter()
-                    .any(|&p| p == (c, w.ground) || p == (w.ground, c))
+            assert_eq!(
+                with_ground(c),
+                RAPIER_BUILD == RapierBuild::Released,
+                "{RAPIER_BUILD:?}"
             );
         }
     }
@@ -1972,7 +1986,13 @@ mod tests {
             links_wide >= 2,
             "{links_wide} link pairs with points at 3 cm"
         );
-        assert_eq!(links, 0, "{links} link pairs with points at 0.5 cm");
+        match RAPIER_BUILD {
+            RapierBuild::Patched => {
+                assert_eq!(links, 0, "{links} link pairs with points at 0.5 cm");
+            }
+            // One distance for every pair: the links' is the ground's 3 cm.
+            RapierBuild::Released => assert_eq!(links, links_wide),
+        }
         // The ground's pairs keep `contact_prediction_m` whatever the links' distance.
         assert_eq!(ground, ground_wide);
         assert!(ground >= 4);

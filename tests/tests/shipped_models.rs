@@ -140,3 +140,53 @@ fn the_shipped_walking_policies_follow_their_commands() {
         );
     }
 }
+
+/// The models crate ships the repository's models: the student's files to the byte, the
+/// teacher's recipe and evaluation to the byte and its checkpoint with every tensor of the
+/// policy equal to the full checkpoint's (only the optimizer's state left out).
+#[test]
+fn the_models_crate_ships_the_repositorys_policies() {
+    let student = model_dir("student");
+    for f in locotouch_models::STUDENT.files() {
+        assert_eq!(
+            std::fs::read(student.join(f.name)).unwrap(),
+            f.bytes,
+            "student {}",
+            f.name
+        );
+    }
+    let teacher = model_dir("teacher_warm");
+    for name in ["config.json", "eval_teacher_8000.json"] {
+        assert_eq!(
+            std::fs::read(teacher.join(name)).unwrap(),
+            locotouch_models::TEACHER.file(name).unwrap(),
+            "teacher {name}"
+        );
+    }
+    let dir = std::env::temp_dir().join(format!("locotouch-shipped-{}", std::process::id()));
+    let unpacked = locotouch_models::TEACHER.unpack(&dir).unwrap();
+    let shipped =
+        locotouch_policy::checkpoint::read(&unpacked.join("ppo_last.safetensors")).unwrap();
+    let full = locotouch_policy::checkpoint::read(&teacher.join("ppo_last.safetensors")).unwrap();
+    assert_eq!(shipped.metadata, full.metadata);
+    let recipe = TrainRecipe::load(&unpacked).unwrap();
+    let net = load_actor_critic(&recipe, &unpacked.join("ppo_last.safetensors")).unwrap();
+    let mut names = Vec::new();
+    locotouch_policy::Module::visit(&net, &mut |p| {
+        names.push(p.name.clone());
+        assert_eq!(
+            full.tensor(&p.name),
+            Some(p.value.as_slice()),
+            "tensor {}",
+            p.name
+        );
+        assert_eq!(
+            shipped.tensor(&p.name),
+            Some(p.value.as_slice()),
+            "tensor {}",
+            p.name
+        );
+    });
+    assert!(names.len() >= 8, "{names:?}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -54,9 +54,19 @@ fn every_library_crate_has_the_metadata_crates_io_needs() {
             "readme",
             "keywords",
             "categories",
+            "rust-version",
         ] {
             assert!(pkg.contains_key(key), "{dir}: package.{key} is missing");
         }
+        let docs_rs = pkg
+            .get("metadata")
+            .and_then(|m| m.get("docs").and_then(|d| d.get("rs")));
+        assert!(
+            docs_rs
+                .and_then(|d| d.get("rustdoc-args"))
+                .is_some_and(|a| a.to_string().contains("docsrs")),
+            "{dir}: [package.metadata.docs.rs] must build with --cfg docsrs (feature badges)"
+        );
         let readme = pkg["readme"].as_str().expect("readme path");
         assert!(
             root().join(&dir).join(readme).is_file(),

@@ -39,8 +39,14 @@ fn batch_env() -> Result<()> {
         reward += out.reward.iter().sum::<f32>();
     }
     check(reward.is_finite(), format!("batch rewards {reward}"))?;
-    check(batch.actor_dim() == 348, format!("actor dim {}", batch.actor_dim()))?;
-    println!("batch_env: 8 worlds x 50 steps, actor {} inputs, reward sum {reward:.3}", batch.actor_dim());
+    check(
+        batch.actor_dim() == 348,
+        format!("actor dim {}", batch.actor_dim()),
+    )?;
+    println!(
+        "batch_env: 8 worlds x 50 steps, actor {} inputs, reward sum {reward:.3}",
+        batch.actor_dim()
+    );
     Ok(())
 }
 
@@ -49,9 +55,20 @@ fn shipped_teacher(trajectories: usize) -> Result<()> {
     let dir = std::env::temp_dir().join(format!("locotouch-consumer-{}", std::process::id()));
     let teacher = locotouch_models::TEACHER.unpack(&dir.join("teacher"))?;
     let recipe = TrainRecipe::load(&teacher)?;
-    let mut net = load_actor_critic(&recipe, &teacher.join(locotouch_models::TEACHER.checkpoint_file()))?;
-    let mut policy = MeanAction { net: &mut net, threads: Threads::Single };
-    let eval = EvalConfig { trajectories, worlds: trajectories, seed: 777, ..EvalConfig::default() };
+    let mut net = load_actor_critic(
+        &recipe,
+        &teacher.join(locotouch_models::TEACHER.checkpoint_file()),
+    )?;
+    let mut policy = MeanAction {
+        net: &mut net,
+        threads: Threads::Single,
+    };
+    let eval = EvalConfig {
+        trajectories,
+        worlds: trajectories,
+        seed: 777,
+        ..EvalConfig::default()
+    };
     let table = evaluate(&recipe.env, &mut policy, &eval)?;
     let row = table.row();
     println!(
@@ -68,13 +85,17 @@ fn shipped_teacher(trajectories: usize) -> Result<()> {
 
 /// The simulated Go1 on loopback, driven over the SDK's LowCmd / LowState.
 fn sim_go1() -> Result<()> {
-    let config = SimGo1Config { realtime: false, ..SimGo1Config::default() };
+    let config = SimGo1Config {
+        realtime: false,
+        ..SimGo1Config::default()
+    };
     let addr: SocketAddr = "127.0.0.1:0".parse()?;
     let robot = SimGo1::start_at(config, addr)?;
     let socket = UdpSocket::bind("127.0.0.1:0")?;
     socket.set_read_timeout(Some(Duration::from_secs(5)))?;
     let stand = locotouch_env::default_joint_pos();
-    let cmd = LowCmd::position(&locotouch_go1::to_wire_order(&stand), 25.0, 0.5).encode(CrcMode::Plain)?;
+    let cmd = LowCmd::position(&locotouch_go1::to_wire_order(&stand), 25.0, 0.5)
+        .encode(CrcMode::Plain)?;
     let mut buf = [0u8; 2048];
     let mut ticks = Vec::new();
     for _ in 0..20 {
@@ -83,20 +104,37 @@ fn sim_go1() -> Result<()> {
         ticks.push(LowState::decode(&buf[..n])?.tick);
     }
     let report = robot.stop()?;
-    check(ticks.windows(2).all(|w| w[1] > w[0]), format!("ticks {ticks:?}"))?;
-    check(report.commands >= 20 && !report.failed, format!("{report:?}"))?;
-    println!("sim_go1: {} commands, {} states, last tick {} ms", report.commands, report.states, report.last_tick);
+    check(
+        ticks.windows(2).all(|w| w[1] > w[0]),
+        format!("ticks {ticks:?}"),
+    )?;
+    check(
+        report.commands >= 20 && !report.failed,
+        format!("{report:?}"),
+    )?;
+    println!(
+        "sim_go1: {} commands, {} states, last tick {} ms",
+        report.commands, report.states, report.last_tick
+    );
     Ok(())
 }
 
 /// A recording with a dead row, written and read back in the recording format, diagnosed.
 fn diagnosed_recording() -> Result<()> {
-    let shape = ObjectShape::Cylinder { radius_m: 0.05, length_m: 0.3 };
+    let shape = ObjectShape::Cylinder {
+        radius_m: 0.05,
+        length_m: 0.3,
+    };
     let rate_hz = 100.0;
     let trace = scripted_trace(shape, 1.0, 4.0, rate_hz, 1)?;
     let truth = SensorModel::baseline().with(&SensorEffect::DeadRow { row: 9 });
     let frames = generate_measured(&truth, &trace, 2)?;
-    let header = RecordingHeader { sensor: "go1_back_17x13".into(), object: shape, mass_kg: 1.0, rate_hz };
+    let header = RecordingHeader {
+        sensor: "go1_back_17x13".into(),
+        object: shape,
+        mass_kg: 1.0,
+        rate_hz,
+    };
     let mut writer = RecordingWriter::new(Vec::new(), &header)?;
     for f in &frames {
         writer.write(f)?;
@@ -106,12 +144,22 @@ fn diagnosed_recording() -> Result<()> {
     let back = reader.collect::<std::result::Result<Vec<_>, _>>()?;
     let trace = WorldTrace::from_frames(&header, &back)?;
     let maps: Vec<_> = back.into_iter().map(|f| f.taxels).collect();
-    let config = DiagnosisConfig { bootstrap: 10, calibrate: false, ..DiagnosisConfig::default() };
+    let config = DiagnosisConfig {
+        bootstrap: 10,
+        calibrate: false,
+        ..DiagnosisConfig::default()
+    };
     let d = diagnose(&trace, &maps, rate_hz, &SensorModel::baseline(), &config)?;
-    check(d.effects == [SensorEffect::DeadRow { row: 9 }], format!("named {:?}", d.effects))?;
+    check(
+        d.effects == [SensorEffect::DeadRow { row: 9 }],
+        format!("named {:?}", d.effects),
+    )?;
     println!(
         "diagnosed_recording: {} frames, named {:?}, gap {:.2} % -> {:.2} %",
-        maps.len(), d.effects, 100.0 * d.gap_before, 100.0 * d.gap_after
+        maps.len(),
+        d.effects,
+        100.0 * d.gap_before,
+        100.0 * d.gap_after
     );
     Ok(())
 }
@@ -120,7 +168,10 @@ fn main() -> Result<()> {
     let trajectories: usize = std::env::args().nth(1).map_or(Ok(8), |a| a.parse())?;
     println!("rapier3d: {RAPIER_BUILD:?}");
     // This program has no [patch]: it must get the crates.io release.
-    check(RAPIER_BUILD == RapierBuild::Released, "expected the released rapier3d".into())?;
+    check(
+        RAPIER_BUILD == RapierBuild::Released,
+        "expected the released rapier3d".into(),
+    )?;
     batch_env()?;
     shipped_teacher(trajectories)?;
     sim_go1()?;
