@@ -68,6 +68,10 @@ fi
 
 # The consumer, pointed at the unpacked packages.
 cp -r tests/consumer "$scratch/consumer"
+# The workspace's lock: every dependency the two share at the version the workspace tested
+# (cargo drops what the consumer does not use and resolves rapier3d and private-gemm-x86 from
+# crates.io).
+cp Cargo.lock "$scratch/consumer/Cargo.lock"
 sed -i -E "s#path = \"\.\./\.\./(locotouch-[a-z0-9-]+)\"#path = \"../\1-$version\"#" \
   "$scratch/consumer/Cargo.toml"
 if grep -q '^\[patch' "$scratch/consumer/Cargo.toml"; then
