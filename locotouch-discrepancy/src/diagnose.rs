@@ -907,7 +907,7 @@ pub fn diagnose(
         // Refits scale each parameter by at most 1.25 a pass, two passes; reads beyond the
         // lead replay.
         let lead_s = 1.25f64.powi(2) * (lat + (rows - 1) as f64 * max_skew) + 1.0 / rate_hz;
-        let timeline = SensorRenderer::new(base_model.with_all(&effects))?.timeline(
+        let timeline = SensorRenderer::new(model.clone())?.timeline(
             trace,
             lead_s,
             TIMELINE_STEP_FRAMES / rate_hz,

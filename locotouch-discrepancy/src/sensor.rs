@@ -568,11 +568,7 @@ impl SensorRenderer {
         let per_group = rows / groups * cols;
         for g in 0..groups {
             let tg = t0 - g as f64 * skew;
-            let range = if groups == 1 {
-                0..rows * cols
-            } else {
-                g * per_group..(g + 1) * per_group
-            };
+            let range = g * per_group..(g + 1) * per_group;
             if timeline.is_some_and(|tl| tl.interpolate(tg, range.clone(), &mut f[range.clone()])) {
                 continue;
             }
