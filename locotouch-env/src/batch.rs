@@ -102,6 +102,30 @@ pub struct BatchEnv {
     log: Vec<EpisodeEnd>,
     non_finite: u64,
     seed: u64,
+    /// The last observations of the episodes that ended in the last step, before their reset
+    /// (`n * actor_dim`, ...; empty unless [`BatchEnv::set_keep_final_observations`]).
+    final_obs: FinalBuffers,
+}
+
+/// The buffers of [`BatchEnv::final_observations`].
+#[derive(Debug, Clone, Default)]
+struct FinalBuffers {
+    actor: Vec<f32>,
+    critic: Vec<f32>,
+    tactile: Vec<f32>,
+}
+
+/// The last observations of the episodes that ended in the last step, written before their
+/// worlds were reset (row-major, one row per environment; rows of environments whose episode
+/// did not end hold an older episode's values, see [`BatchEnv::step_ends`]).
+#[derive(Debug, Clone, Copy)]
+pub struct FinalObservations<'a> {
+    /// Actor inputs, `n * actor_dim`.
+    pub actor: &'a [f32],
+    /// Critic inputs, `n * critic_dim`.
+    pub critic: &'a [f32],
+    /// Tactile maps, `n * tactile_dim` (empty when the tactile group is off).
+    pub tactile: &'a [f32],
 }
 
 fn env_seed(seed: u64, i: usize) -> u64 {
@@ -134,6 +158,7 @@ impl BatchEnv {
             log: Vec::with_capacity(4 * n),
             non_finite: 0,
             seed,
+            final_obs: FinalBuffers::default(),
         })
     }
 
@@ -168,6 +193,42 @@ impl BatchEnv {
         self.curriculum = curriculum;
         let c = &self.curriculum;
         self.envs.par_iter_mut().for_each(|e| e.apply_curriculum(c));
+    }
+
+    /// Keeps (or stops keeping) the last observation of every episode that ends, written
+    /// before its world is reset: what an off-policy learner stores as the next observation of
+    /// a transition that ended, and what Gymnasium's same-step autoreset reports as
+    /// `final_obs`. Off by default (it costs a second observation write for each ended
+    /// episode); turning it on allocates the buffers once.
+    pub fn set_keep_final_observations(&mut self, keep: bool) {
+        let n = self.len();
+        let (a, c, t) = if keep {
+            (self.actor_dim(), self.critic_dim(), self.tactile_dim())
+        } else {
+            (0, 0, 0)
+        };
+        self.final_obs.actor.resize(n * a, 0.0);
+        self.final_obs.critic.resize(n * c, 0.0);
+        self.final_obs.tactile.resize(n * t, 0.0);
+    }
+
+    /// The last observations of the episodes that ended in the last step (valid in the rows
+    /// where [`BatchEnv::step_ends`] is `Some`); `None` unless
+    /// [`BatchEnv::set_keep_final_observations`] is on.
+    pub fn final_observations(&self) -> Option<FinalObservations<'_>> {
+        (self.final_obs.actor.len() == self.len() * self.actor_dim()
+            && !self.final_obs.actor.is_empty())
+        .then_some(FinalObservations {
+            actor: &self.final_obs.actor,
+            critic: &self.final_obs.critic,
+            tactile: &self.final_obs.tactile,
+        })
+    }
+
+    /// Per environment, the episode that ended in the last step (its length, tracking sums
+    /// and cause), `None` where the episode goes on.
+    pub fn step_ends(&self) -> &[Option<EpisodeEnd>] {
+        &self.ended
     }
 
     /// Worlds reset because they went non-finite, since construction.
@@ -276,10 +337,20 @@ impl BatchEnv {
         size("truncated buffer", n, out.truncated.len())?;
         let curriculum = &self.curriculum;
         // Without the tactile group every world gets an empty tactile slice.
-        let tactile = if t > 0 {
-            Either::Left(out.tactile.par_chunks_mut(t))
+        let tactile = par_rows_or_empty(out.tactile, t, n);
+        // The final observations, when kept, go into three more row-chunked buffers.
+        let keep = !self.final_obs.actor.is_empty();
+        let fin = &mut self.final_obs;
+        let finals = if keep {
+            Either::Left(
+                fin.actor
+                    .par_chunks_mut(a)
+                    .zip(fin.critic.par_chunks_mut(c))
+                    .zip(par_rows_or_empty(&mut fin.tactile, t, n))
+                    .map(|((a, c), t)| Some((a, c, t))),
+            )
         } else {
-            Either::Right((0..n).into_par_iter().map(|_| &mut [][..]))
+            Either::Right((0..n).into_par_iter().map(|_| None))
         };
         self.envs
             .par_iter_mut()
@@ -292,10 +363,17 @@ impl BatchEnv {
             .zip(out.terminated.par_iter_mut())
             .zip(out.truncated.par_iter_mut())
             .zip(self.ended.par_iter_mut())
+            .zip(finals)
             .try_for_each(
                 |(
-                    ((((((((env, act), actor), critic), tactile), terms), reward), term), trunc),
-                    ended,
+                    (
+                        (
+                            (((((((env, act), actor), critic), tactile), terms), reward), term),
+                            trunc,
+                        ),
+                        ended,
+                    ),
+                    last,
                 )| {
                     let o = OneOut {
                         actor,
@@ -306,12 +384,13 @@ impl BatchEnv {
                         terminated: term,
                         truncated: trunc,
                         ended,
+                        last,
                     };
                     step_one(env, act, curriculum, o)
                 },
             )?;
-        for (i, e) in self.ended.iter_mut().enumerate() {
-            if let Some(end) = e.take() {
+        for (i, e) in self.ended.iter().enumerate() {
+            if let Some(end) = *e {
                 if end.termination == Some(Termination::NonFinite) {
                     self.non_finite += 1;
                 }
@@ -379,6 +458,24 @@ struct OneOut<'a> {
     terminated: &'a mut bool,
     truncated: &'a mut bool,
     ended: &'a mut Option<EpisodeEnd>,
+    /// Where the ended episode's last observation goes (actor, critic, tactile), when kept.
+    last: Option<FinalRow<'a>>,
+}
+
+/// One environment's rows of the final-observation buffers.
+type FinalRow<'a> = (&'a mut [f32], &'a mut [f32], &'a mut [f32]);
+
+/// `buf` in rows of `width`, or `n` empty rows when `width` is 0 (a group that is off).
+fn par_rows_or_empty(
+    buf: &mut [f32],
+    width: usize,
+    n: usize,
+) -> impl IndexedParallelIterator<Item = &mut [f32]> {
+    if width > 0 {
+        Either::Left(buf.par_chunks_mut(width))
+    } else {
+        Either::Right((0..n).into_par_iter().map(|_| &mut [][..]))
+    }
 }
 
 /// Steps one environment, resets it when its episode ended (or its world blew up), and writes
@@ -419,6 +516,14 @@ fn step_one(
             });
         }
         Err(e) => return Err(e),
+    }
+    if let (Some(_), Some((actor, critic, tactile))) = (o.ended.as_ref(), o.last) {
+        // (A world that went non-finite writes what its observation history holds.)
+        env.write_actor(actor)?;
+        env.write_critic(critic)?;
+        if !tactile.is_empty() {
+            env.write_tactile(tactile)?;
+        }
     }
     match o.ended {
         Some(EpisodeEnd {

@@ -646,3 +646,48 @@ fn with_rotor_inertia_the_robot_stands_and_survives_random_actions() {
         }
     }
 }
+
+#[test]
+fn an_ended_episodes_last_observation_is_kept_before_its_reset() {
+    // Two batches of the same seed and actions: one whose 0.1 s episodes end at step 5, one
+    // whose episodes run on. The first's final observation at step 5 is the second's
+    // observation at step 5; its returned observation is a new episode's.
+    let short = EnvConfig {
+        episode_length_s: 0.1,
+        ..EnvConfig::teacher()
+    };
+    let long = EnvConfig {
+        episode_length_s: 1.0,
+        ..EnvConfig::teacher()
+    };
+    let mut a = BatchEnv::new(short, 2, 17).unwrap();
+    let mut b = BatchEnv::new(long, 2, 17).unwrap();
+    assert!(a.final_observations().is_none(), "off by default");
+    a.set_keep_final_observations(true);
+    let (mut oa, mut ob) = (a.new_step(), b.new_step());
+    let actions: Vec<f32> = (0..24).map(|k| 0.05 * (k % 5) as f32).collect();
+    for step in 1..=5 {
+        a.step(&actions, &mut oa).unwrap();
+        b.step(&actions, &mut ob).unwrap();
+        let ended = a.step_ends().iter().filter(|e| e.is_some()).count();
+        if step < 5 {
+            assert_eq!(ended, 0, "step {step}");
+            assert_eq!(oa.actor, ob.actor, "step {step}: the same worlds so far");
+        }
+    }
+    assert!(oa.truncated.iter().all(|&t| t) && !oa.terminated.iter().any(|&t| t));
+    for end in a.step_ends() {
+        let end = end.expect("both episodes ended");
+        assert_eq!((end.steps, end.termination), (5, None));
+    }
+    let fin = a.final_observations().unwrap();
+    assert_eq!(fin.actor, &ob.actor[..]);
+    assert_eq!(fin.critic, &ob.critic[..]);
+    assert_ne!(
+        oa.actor, ob.actor,
+        "the returned rows are the new episodes'"
+    );
+    assert!(b.step_ends().iter().all(Option::is_none));
+    a.set_keep_final_observations(false);
+    assert!(a.final_observations().is_none());
+}

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The Python package's tests (python/tests, pytest).
+#
+# Default (what .ci/run does): the extension is built by cargo inside the workspace's own
+# build (`cargo build --workspace --lib --examples --tests` unifies the features the test build
+# has, so every dependency's artifact is reused and only the bindings compile), the package is
+# assembled around it in a temporary directory, and pytest runs against that.
+#
+# PIP=1: the user's path instead, `pip install ./python` (maturin builds the extension in the
+# release profile: a build of every dependency of its own, about 15 minutes on 2 cores), then
+# pytest against the installed package.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+python3 -m pip install --quiet --disable-pip-version-check "numpy>=1.24" "gymnasium>=1.0" "pytest>=7"
+
+if [ "${PIP:-0}" = "1" ]; then
+  python3 -m pip install --quiet --disable-pip-version-check ./python
+  exec python3 -m pytest -q python/tests
+fi
+
+# An extension module: no link to a libpython (the interpreter that imports it provides one).
+export PYO3_BUILD_EXTENSION_MODULE=1
+export PYO3_PYTHON="${PYO3_PYTHON:-$(command -v python3)}"
+cargo build --workspace --lib --examples --tests --quiet
+site=$(mktemp -d)
+trap 'rm -rf "$site"' EXIT
+cp -r python/locotouch "$site/"
+suffix=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
+cp target/debug/lib_locotouch.so "$site/locotouch/_locotouch$suffix"
+PYTHONPATH="$site" python3 -m pytest -q python/tests "$@"
