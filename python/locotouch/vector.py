@@ -32,7 +32,10 @@ def check_actions(actions: Any, num_envs: int) -> np.ndarray:
         )
     if a.shape != (num_envs, NUM_JOINTS):
         raise ValueError(f"actions: shape {a.shape}; expected ({num_envs}, {NUM_JOINTS})")
-    return np.ascontiguousarray(a, dtype=np.float32)
+    # A float64 beyond float32's range becomes inf here, which the environment then refuses
+    # with the element named (no NumPy warning on the way).
+    with np.errstate(over="ignore"):
+        return np.ascontiguousarray(a, dtype=np.float32)
 
 
 def observation_views(native: Any, final: bool = False) -> dict[str, np.ndarray]:
