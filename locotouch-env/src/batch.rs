@@ -216,9 +216,8 @@ impl BatchEnv {
     /// where [`BatchEnv::step_ends`] is `Some`); `None` unless
     /// [`BatchEnv::set_keep_final_observations`] is on.
     pub fn final_observations(&self) -> Option<FinalObservations<'_>> {
-        (self.final_obs.actor.len() == self.len() * self.actor_dim()
-            && !self.final_obs.actor.is_empty())
-        .then_some(FinalObservations {
+        // `set_keep_final_observations` sizes the buffers to the batch or empties them.
+        (!self.final_obs.actor.is_empty()).then_some(FinalObservations {
             actor: &self.final_obs.actor,
             critic: &self.final_obs.critic,
             tactile: &self.final_obs.tactile,

@@ -177,11 +177,6 @@ impl NativeBatchEnv {
             "environment config",
             config::parse("environment config", Some(config_json))?,
         )?;
-        if num_envs == 0 {
-            return Err(ConfigError::new_err(
-                "num_envs: a batch needs at least one environment",
-            ));
-        }
         let inner = py.detach(|| {
             Self::build(
                 &config,
@@ -397,13 +392,10 @@ impl NativeBatchEnv {
             .as_slice()
             .map_err(|_| PyValueError::new_err("actions: not C-contiguous"))?;
         if let Some(k) = act.iter().position(|v| !v.is_finite()) {
+            let (i, j) = (k / NUM_JOINTS, k % NUM_JOINTS);
             return Err(PyValueError::new_err(format!(
-                "actions: element ({}, {}) is {} (environment {} of {n}, joint {}); nothing was stepped",
-                k / NUM_JOINTS,
-                k % NUM_JOINTS,
-                act[k],
-                k / NUM_JOINTS,
-                k % NUM_JOINTS
+                "actions: element ({i}, {j}) is {} (environment {i} of {n}, joint {j}); nothing was stepped",
+                act[k]
             )));
         }
         view_mut!(py, self.actor, actor);

@@ -279,13 +279,14 @@ pub fn read_recording(py: Python<'_>, path: PathBuf) -> PyResult<(String, Bound<
         Ok(())
     };
     for (name, width) in OPTIONAL {
-        let present: Vec<bool> = frames.iter().map(|f| optional(f, name).is_some()).collect();
+        let rows: Vec<Option<Vec<f64>>> = frames.iter().map(|f| optional(f, name)).collect();
+        let present: Vec<bool> = rows.iter().map(Option::is_some).collect();
         if !present.iter().any(|p| *p) {
             continue;
         }
-        let values: Vec<f64> = frames
-            .iter()
-            .flat_map(|f| optional(f, name).unwrap_or_else(|| vec![f64::NAN; width]))
+        let values: Vec<f64> = rows
+            .into_iter()
+            .flat_map(|r| r.unwrap_or_else(|| vec![f64::NAN; width]))
             .collect();
         out.set_item(name, PyArray1::from_vec(py, values).reshape([n, width])?)?;
         put_mask(name, present)?;
