@@ -12,11 +12,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-python3 -m pip install --quiet --disable-pip-version-check "numpy>=1.24" "gymnasium>=1.0" "pytest>=7"
+# Ray for the distributed trainer's tests (a local cluster on 127.0.0.1; usage statistics off).
+python3 -m pip install --quiet --disable-pip-version-check "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" \
+  "ray>=2.40"
+export RAY_USAGE_STATS_ENABLED=0
 
 if [ "${PIP:-0}" = "1" ]; then
   python3 -m pip install --quiet --disable-pip-version-check ./python
-  exec python3 -m pytest -q python/tests
+  python3 -m pytest -q python/tests --ignore=python/tests/test_distributed.py
+  exec unshare --net --map-root-user \
+    python3 scripts/loopback_netns.py python3 -m pytest -q python/tests/test_distributed.py
 fi
 
 # An extension module: no link to a libpython (the interpreter that imports it provides one).
@@ -28,4 +33,8 @@ trap 'rm -rf "$site"' EXIT
 cp -r python/locotouch "$site/"
 suffix=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))')
 cp target/debug/lib_locotouch.so "$site/locotouch/_locotouch$suffix"
-PYTHONPATH="$site" python3 -m pytest -q python/tests "$@"
+# The Ray tests in a network namespace whose only interface is the loopback (a local
+# two-node cluster; no packet can leave 127.0.0.1), the rest as they are.
+PYTHONPATH="$site" python3 -m pytest -q python/tests --ignore=python/tests/test_distributed.py "$@"
+PYTHONPATH="$site" unshare --net --map-root-user \
+  python3 scripts/loopback_netns.py python3 -m pytest -q python/tests/test_distributed.py "$@"

@@ -56,10 +56,11 @@ pub use layers::{
 pub use mlp::{Mlp, MlpCache};
 pub use optim::{Adam, AdamConfig};
 pub use param::{Module, Param};
-pub use ppo::{LrSchedule, Ppo, PpoConfig, Rollout, UpdateStats};
+pub use ppo::{LrSchedule, Ppo, PpoConfig, Rollout, UpdateStats, update_rng};
 pub use runner::{
-    Algorithm, DaggerTrainer, Iteration, IterationLog, PpoRunner, PpoTrainer, Runner, RunnerConfig,
-    read_csv, write_csv,
+    Algorithm, DaggerTrainer, EpisodeWindow, Iteration, IterationLog, PpoRunner, PpoTrainer,
+    RolloutCollector, Runner, RunnerConfig, check_widths, iteration_seed, ppo_figures, read_csv,
+    worker_seed, write_csv,
 };
 pub use student::{Memory, Student, StudentCache, StudentConfig, StudentRuntime};
 pub use tensor::{Par, Threads, gemm};

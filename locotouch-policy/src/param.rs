@@ -85,6 +85,27 @@ pub trait Module {
         s.sqrt() as f32
     }
 
+    /// Every parameter's values, flattened in visiting order: the weights a distributed
+    /// run's learner sends its workers ([`Module::set_flat_values`] takes them back).
+    fn flat_values(&self) -> Vec<f32> {
+        let mut flat = Vec::with_capacity(self.num_params());
+        self.visit(&mut |p| flat.extend_from_slice(&p.value));
+        flat
+    }
+
+    /// Sets every parameter's values from `flat` (as [`Module::flat_values`] wrote them);
+    /// a `flat` of the wrong length is an error and changes nothing.
+    fn set_flat_values(&mut self, flat: &[f32]) -> crate::error::Result<()> {
+        crate::error::check_len("flat parameter values", self.num_params(), flat.len())?;
+        let mut k = 0;
+        self.visit_mut(&mut |p| {
+            let n = p.value.len();
+            p.value.copy_from_slice(&flat[k..k + n]);
+            k += n;
+        });
+        Ok(())
+    }
+
     /// Scales all gradients so that their global norm is at most `max_norm`; returns the norm
     /// before clipping.
     fn clip_grad_norm(&mut self, max_norm: f32) -> f32 {

@@ -2,13 +2,14 @@
 //! loss, entropy bonus, epochs of shuffled mini-batches, a learning rate adapted to a KL target
 //! and global gradient-norm clipping. The pieces are pure functions on slices.
 
-use rand::Rng;
 use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::actor_critic::ActorCritic;
 use crate::distributions::{GaussianHead, kl_divergence};
-use crate::error::{PolicyError, Result};
+use crate::error::{PolicyError, Result, check_len};
 use crate::mlp::{Mlp, MlpCache};
 use crate::optim::{Adam, AdamConfig};
 use crate::param::Module;
@@ -302,6 +303,9 @@ pub struct Rollout {
     pub advantages: Vec<f32>,
     /// Returns.
     pub returns: Vec<f32>,
+    /// Critic values of the observations after the last step `[envs]`: what GAE bootstraps
+    /// from ([`Ppo::learn`] reads them here).
+    pub last_values: Vec<f32>,
 }
 
 impl Rollout {
@@ -318,12 +322,110 @@ impl Rollout {
             &self.log_std,
             &self.advantages,
             &self.returns,
+            &self.last_values,
         ]
         .iter()
         .map(|v| v.len())
         .sum::<usize>();
         floats * std::mem::size_of::<f32>() + self.dones.len() + self.time_outs.len()
     }
+
+    /// The rollouts of several batches of environments collected over the same steps with the
+    /// same policy, as one rollout of all their environments (in `parts`' order): what a
+    /// distributed run's learner trains on, the same data an in-process run of that many
+    /// environments would hold. Advantages and returns are left empty ([`Ppo::learn`] computes
+    /// them over the whole batch). Parts of different lengths or widths, or collected with
+    /// another action noise (another policy), are an error.
+    pub fn concat_envs(parts: &[Rollout]) -> Result<Rollout> {
+        let Some(first) = parts.first() else {
+            return Err(PolicyError::InvalidConfig {
+                name: "rollout parts",
+                value: 0.0,
+                reason: "at least one rollout is needed",
+            });
+        };
+        let steps = first.steps;
+        let per_env = |v: &Vec<f32>, r: &Rollout| v.len() / (r.steps * r.envs).max(1);
+        let (od, cd, ad) = (
+            per_env(&first.obs, first),
+            per_env(&first.critic_obs, first),
+            per_env(&first.actions, first),
+        );
+        for (k, r) in parts.iter().enumerate() {
+            let n = r.steps * r.envs;
+            let what = |field: &str| format!("rollout part {k}: {field}");
+            if r.steps != steps {
+                return Err(PolicyError::Shape {
+                    what: what("steps"),
+                    expected: steps,
+                    got: r.steps,
+                });
+            }
+            check_len(&what("obs"), n * od, r.obs.len())?;
+            check_len(&what("critic_obs"), n * cd, r.critic_obs.len())?;
+            check_len(&what("actions"), n * ad, r.actions.len())?;
+            check_len(&what("means"), n * ad, r.means.len())?;
+            for (name, v) in [
+                ("rewards", &r.rewards),
+                ("values", &r.values),
+                ("log_probs", &r.log_probs),
+            ] {
+                check_len(&what(name), n, v.len())?;
+            }
+            check_len(&what("dones"), n, r.dones.len())?;
+            check_len(&what("time_outs"), n, r.time_outs.len())?;
+            check_len(&what("last_values"), r.envs, r.last_values.len())?;
+            if r.log_std != first.log_std {
+                return Err(PolicyError::InvalidConfig {
+                    name: "rollout parts' log_std",
+                    value: k as f64,
+                    reason: "every part must be collected with the same policy",
+                });
+            }
+        }
+        let envs: usize = parts.iter().map(|r| r.envs).sum();
+        let mut out = Rollout {
+            steps,
+            envs,
+            log_std: first.log_std.clone(),
+            ..Rollout::default()
+        };
+        fn gather<T: Copy>(parts: &[Rollout], field: fn(&Rollout) -> &[T], width: usize) -> Vec<T> {
+            let steps = parts[0].steps;
+            let mut out = Vec::with_capacity(parts.iter().map(|r| field(r).len()).sum());
+            for t in 0..steps {
+                for r in parts {
+                    let row = r.envs * width;
+                    out.extend_from_slice(&field(r)[t * row..(t + 1) * row]);
+                }
+            }
+            out
+        }
+        out.obs = gather(parts, |r| &r.obs, od);
+        out.critic_obs = gather(parts, |r| &r.critic_obs, cd);
+        out.actions = gather(parts, |r| &r.actions, ad);
+        out.means = gather(parts, |r| &r.means, ad);
+        out.rewards = gather(parts, |r| &r.rewards, 1);
+        out.values = gather(parts, |r| &r.values, 1);
+        out.log_probs = gather(parts, |r| &r.log_probs, 1);
+        out.dones = gather(parts, |r| &r.dones, 1);
+        out.time_outs = gather(parts, |r| &r.time_outs, 1);
+        out.last_values = parts
+            .iter()
+            .flat_map(|r| r.last_values.iter().copied())
+            .collect();
+        Ok(out)
+    }
+}
+
+/// The random stream of an iteration's update (mini-batch shuffling) for the iteration's
+/// `seed`: stream 1 of the seed, where the collection samples its actions from stream 0
+/// (`ChaCha8Rng::seed_from_u64(seed)`). Apart, a learner shuffles what an in-process run
+/// would, wherever the rollout was collected.
+pub fn update_rng(seed: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(1);
+    rng
 }
 
 /// Figures of one PPO update.
@@ -442,6 +544,25 @@ impl Ppo {
         if self.config.normalize_advantages {
             normalize(&mut rollout.advantages);
         }
+    }
+
+    /// The iteration's learning: advantages and returns over the whole `rollout` (from its
+    /// [`Rollout::last_values`]), then [`Ppo::update`] shuffled by `rng`.
+    pub fn learn(
+        &mut self,
+        rollout: &mut Rollout,
+        rng: &mut impl Rng,
+        par: Par,
+    ) -> Result<UpdateStats> {
+        check_len(
+            "rollout last_values",
+            rollout.envs,
+            rollout.last_values.len(),
+        )?;
+        let last_values = std::mem::take(&mut rollout.last_values);
+        self.compute_returns(rollout, &last_values);
+        rollout.last_values = last_values;
+        self.update(rollout, rng, par)
     }
 
     /// Epochs of shuffled mini-batch updates over `rollout`.

@@ -17,7 +17,7 @@ use crate::env::{StepBuffers, VecEnv};
 use crate::error::{PolicyError, Result};
 use crate::optim::Adam;
 use crate::param::Module;
-use crate::ppo::{Ppo, PpoConfig, Rollout};
+use crate::ppo::{Ppo, PpoConfig, Rollout, UpdateStats, update_rng};
 use crate::tensor::{Par, Threads};
 
 /// Runner settings.
@@ -93,6 +93,20 @@ pub trait Algorithm {
     fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>>;
 }
 
+/// The seed of iteration `iteration` of a run seeded `seed` (what [`Runner`] passes to
+/// [`Algorithm::iterate`]): streams derived from the pair, so a resumed run draws what the
+/// original would have.
+pub fn iteration_seed(seed: u64, iteration: usize) -> u64 {
+    seed ^ (iteration as u64).wrapping_mul(0x2545_F491_4F6C_DD1D)
+}
+
+/// The seed of worker `worker` of a distributed run for the run's `seed` (of its worlds, or
+/// of an iteration's action noise): worker 0 takes `seed` itself, so a run of one worker is
+/// the in-process run; the others are spread over the seed space by the golden-ratio step.
+pub fn worker_seed(seed: u64, worker: usize) -> u64 {
+    seed.wrapping_add((worker as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
 /// Drives an [`Algorithm`].
 pub struct Runner<A: Algorithm> {
     /// The algorithm, its networks and environments.
@@ -140,8 +154,7 @@ impl<A: Algorithm> Runner<A> {
                 break;
             }
             // Streams derived from (seed, iteration): a resumed run draws what the original would have.
-            let seed =
-                self.config.seed ^ (self.iteration as u64).wrapping_mul(0x2545_F491_4F6C_DD1D);
+            let seed = iteration_seed(self.config.seed, self.iteration);
             let t0 = Instant::now();
             let it = self.algorithm.iterate(self.iteration, seed, par)?;
             let dt = t0.elapsed().as_secs_f64();
@@ -415,22 +428,250 @@ fn restore(
     Ok(ck.metadata)
 }
 
-/// PPO on a [`VecEnv`], as an [`Algorithm`].
+/// The sampling half of PPO: steps a [`VecEnv`] with a policy's actions and records the
+/// rollout, the episodes that ended and where the time went. [`PpoTrainer`] collects with one;
+/// a distributed run's environment workers each hold one, acting with the weights the learner
+/// sent them, and their rollouts go to the learner ([`Rollout::concat_envs`], [`Ppo::learn`]).
+#[derive(Debug, Clone)]
+pub struct RolloutCollector {
+    buffers: StepBuffers,
+    running_return: Vec<f64>,
+    running_length: Vec<usize>,
+    finished: Vec<(f64, usize)>,
+    started: bool,
+    env_s: f64,
+    inference_s: f64,
+}
+
+impl RolloutCollector {
+    /// A collector for `env` (its buffers sized to it); its first collection resets `env`.
+    pub fn new(env: &dyn VecEnv) -> Self {
+        let n = env.num_envs();
+        Self {
+            buffers: StepBuffers::for_env(env),
+            running_return: vec![0.0; n],
+            running_length: vec![0; n],
+            finished: Vec::new(),
+            started: false,
+            env_s: 0.0,
+            inference_s: 0.0,
+        }
+    }
+
+    /// The next collection starts from fresh episodes (it resets the environment first), as
+    /// after a resume.
+    pub fn restart(&mut self) {
+        self.started = false;
+    }
+
+    /// The episodes that ended during the last collection: (return, length in steps).
+    pub fn finished_episodes(&self) -> &[(f64, usize)] {
+        &self.finished
+    }
+
+    /// Seconds of the last collection in the environment's steps and in the networks.
+    pub fn timings_s(&self) -> (f64, f64) {
+        (self.env_s, self.inference_s)
+    }
+
+    /// Collects `steps` steps of every environment of `env` into `r`, acting with `policy`'s
+    /// actions sampled from `rng`: observations, actions, rewards, episode ends, values,
+    /// log-probabilities, means, the log standard deviation and [`Rollout::last_values`].
+    /// Advantages and returns are the learner's ([`Ppo::learn`]). `env` must be the one
+    /// the collector was made for.
+    pub fn collect<E: VecEnv + ?Sized>(
+        &mut self,
+        env: &mut E,
+        policy: &mut ActorCritic,
+        steps: usize,
+        rng: &mut impl rand::Rng,
+        par: Par,
+        r: &mut Rollout,
+    ) -> Result<()> {
+        let (n, od, cd, ad) = (
+            env.num_envs(),
+            env.obs_dim(),
+            env.critic_obs_dim(),
+            env.action_dim(),
+        );
+        crate::error::check_len("collector's environments", self.running_return.len(), n)?;
+        if !self.started {
+            env.reset(&mut self.buffers)?;
+            self.running_return.fill(0.0);
+            self.running_length.fill(0);
+            self.started = true;
+        }
+        self.finished.clear();
+        r.steps = steps;
+        r.envs = n;
+        for (v, w) in [
+            (&mut r.obs, od),
+            (&mut r.critic_obs, cd),
+            (&mut r.actions, ad),
+            (&mut r.means, ad),
+        ] {
+            v.resize(steps * n * w, 0.0);
+        }
+        for v in [&mut r.rewards, &mut r.values, &mut r.log_probs] {
+            v.resize(steps * n, 0.0);
+        }
+        r.dones.resize(steps * n, false);
+        r.time_outs.resize(steps * n, false);
+        r.advantages.clear();
+        r.returns.clear();
+        r.log_std = policy.head.log_std.value.clone();
+        let mut actions = vec![0.0f32; n * ad];
+        let (mut env_s, mut inference_s) = (0.0, 0.0);
+        for t in 0..steps {
+            let t0 = Instant::now();
+            let (obs_t, cobs_t) = (
+                &mut r.obs[t * n * od..(t + 1) * n * od],
+                &mut r.critic_obs[t * n * cd..(t + 1) * n * cd],
+            );
+            obs_t.copy_from_slice(&self.buffers.obs);
+            cobs_t.copy_from_slice(&self.buffers.critic_obs);
+            let means = &mut r.means[t * n * ad..(t + 1) * n * ad];
+            policy.act_inference(obs_t, n, means, par)?;
+            policy.head.sample(means, rng, &mut actions);
+            policy
+                .head
+                .log_prob(means, &actions, &mut r.log_probs[t * n..(t + 1) * n]);
+            policy.evaluate(cobs_t, n, &mut r.values[t * n..(t + 1) * n], par)?;
+            r.actions[t * n * ad..(t + 1) * n * ad].copy_from_slice(&actions);
+            let t1 = Instant::now();
+            env.step(&actions, &mut self.buffers)?;
+            inference_s += (t1 - t0).as_secs_f64();
+            env_s += t1.elapsed().as_secs_f64();
+            for e in 0..n {
+                let i = t * n + e;
+                let reward = self.buffers.rewards[e];
+                if !reward.is_finite() {
+                    return Err(PolicyError::Env(format!("non-finite reward from env {e}")));
+                }
+                r.rewards[i] = reward;
+                r.time_outs[i] = self.buffers.truncated[e] && !self.buffers.terminated[e];
+                r.dones[i] = self.buffers.truncated[e] || self.buffers.terminated[e];
+                self.running_return[e] += f64::from(reward);
+                self.running_length[e] += 1;
+                if r.dones[i] {
+                    self.finished
+                        .push((self.running_return[e], self.running_length[e]));
+                    self.running_return[e] = 0.0;
+                    self.running_length[e] = 0;
+                }
+            }
+        }
+        r.last_values.resize(n, 0.0);
+        let t0 = Instant::now();
+        policy.evaluate(&self.buffers.critic_obs, n, &mut r.last_values, par)?;
+        inference_s += t0.elapsed().as_secs_f64();
+        (self.env_s, self.inference_s) = (env_s, inference_s);
+        Ok(())
+    }
+}
+
+/// The last completed episodes (return, length), averaged for the logged `mean_return` and
+/// `mean_episode_length`.
+#[derive(Debug, Clone, Default)]
+pub struct EpisodeWindow {
+    completed: VecDeque<(f64, usize)>,
+    window: usize,
+}
+
+impl EpisodeWindow {
+    /// A window of the last `window` episodes (at least one).
+    pub fn new(window: usize) -> Self {
+        Self {
+            completed: VecDeque::new(),
+            window: window.max(1),
+        }
+    }
+
+    /// Adds ended episodes (return, length), the oldest dropping out past the window.
+    pub fn extend(&mut self, episodes: &[(f64, usize)]) {
+        for &e in episodes {
+            self.completed.push_back(e);
+            while self.completed.len() > self.window {
+                self.completed.pop_front();
+            }
+        }
+    }
+
+    /// Mean return and mean length of the window's episodes (NaN before the first ends).
+    pub fn means(&self) -> (f64, f64) {
+        if self.completed.is_empty() {
+            return (f64::NAN, f64::NAN);
+        }
+        let k = self.completed.len() as f64;
+        (
+            self.completed.iter().map(|c| c.0).sum::<f64>() / k,
+            self.completed.iter().map(|c| c.1 as f64).sum::<f64>() / k,
+        )
+    }
+}
+
+/// An iteration's PPO figures as [`PpoTrainer`] logs them: the window's returns, the update's
+/// losses, KL, learning rate and gradient norm.
+pub fn ppo_figures(episodes: &EpisodeWindow, u: &UpdateStats) -> Vec<(String, f64)> {
+    let (ret, len) = episodes.means();
+    vec![
+        ("mean_return".to_string(), ret),
+        ("mean_episode_length".to_string(), len),
+        ("value_loss".to_string(), f64::from(u.value_loss)),
+        ("surrogate_loss".to_string(), f64::from(u.surrogate_loss)),
+        ("entropy".to_string(), f64::from(u.entropy)),
+        ("kl".to_string(), f64::from(u.kl)),
+        ("learning_rate".to_string(), f64::from(u.learning_rate)),
+        ("grad_norm".to_string(), f64::from(u.grad_norm)),
+    ]
+}
+
+impl Ppo {
+    /// Writes the networks, the Adam state and `meta` (plus the kind, both configs, the Adam
+    /// step and learning rate, and `env_state` when given) to `path`: the checkpoint
+    /// [`PpoTrainer`] writes, which [`Ppo::restore_checkpoint`], a [`PpoTrainer`]'s resume and
+    /// the evaluation tools read.
+    pub fn save_checkpoint(
+        &self,
+        path: &Path,
+        mut meta: BTreeMap<String, String>,
+        env_state: Option<String>,
+    ) -> Result<()> {
+        let opt = &self.optimizer;
+        meta.insert("kind".into(), "actor_critic".into());
+        meta.insert("config".into(), to_json(&self.policy.config));
+        meta.insert("ppo".into(), to_json(&self.config));
+        meta.insert("adam_step".into(), opt.step.to_string());
+        meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
+        if let Some(state) = env_state {
+            meta.insert("env_state".into(), state);
+        }
+        checkpoint::save(
+            path,
+            &self.policy,
+            &optimizer_tensors(&self.policy, opt),
+            &meta,
+        )
+    }
+
+    /// Restores the networks and the Adam state a [`Ppo::save_checkpoint`] wrote; returns its
+    /// metadata. The networks must have the checkpoint's shapes; on error nothing is changed.
+    pub fn restore_checkpoint(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
+        restore(path, "actor_critic", &mut self.policy, &mut self.optimizer)
+    }
+}
+
+/// PPO on a [`VecEnv`], as an [`Algorithm`]: a [`RolloutCollector`] on the environment, then
+/// [`Ppo::learn`] on its rollout. Iteration `seed` samples the actions from
+/// `ChaCha8Rng::seed_from_u64(seed)` and shuffles the update from [`update_rng`]`(seed)`.
 pub struct PpoTrainer<E: VecEnv> {
     /// The environments.
     pub env: E,
     /// The algorithm and its networks.
     pub ppo: Ppo,
     rollout: Rollout,
-    buffers: StepBuffers,
-    running_return: Vec<f64>,
-    running_length: Vec<usize>,
-    completed: VecDeque<(f64, usize)>,
-    window: usize,
-    started: bool,
-    /// Seconds of the last collection in the environments' steps and in the networks.
-    env_s: f64,
-    inference_s: f64,
+    collector: RolloutCollector,
+    episodes: EpisodeWindow,
 }
 
 /// The runner for PPO.
@@ -457,118 +698,32 @@ impl<E: VecEnv> PpoTrainer<E> {
 
     /// PPO for `env` with a fresh actor-critic; returns averaged over the last `window` episodes.
     pub fn new(env: E, policy: ActorCriticConfig, ppo: PpoConfig, window: usize) -> Result<Self> {
-        if policy.obs_dim != env.obs_dim()
-            || policy.critic_obs_dim != env.critic_obs_dim()
-            || policy.actions != env.action_dim()
-        {
-            return Err(PolicyError::InvalidConfig {
-                name: "policy widths (obs, critic obs, actions)",
-                value: policy.obs_dim as f64,
-                reason: "must match the environment's obs_dim, critic_obs_dim and action_dim",
-            });
-        }
+        check_widths(&policy, &env)?;
         let ppo = Ppo::new(ppo, ActorCritic::new(policy)?)?;
-        let buffers = StepBuffers::for_env(&env);
-        let n = env.num_envs();
+        let collector = RolloutCollector::new(&env);
         Ok(Self {
             env,
             ppo,
             rollout: Rollout::default(),
-            buffers,
-            running_return: vec![0.0; n],
-            running_length: vec![0; n],
-            completed: VecDeque::new(),
-            window: window.max(1),
-            started: false,
-            env_s: 0.0,
-            inference_s: 0.0,
+            collector,
+            episodes: EpisodeWindow::new(window),
         })
     }
+}
 
-    fn collect(&mut self, rng: &mut ChaCha8Rng, par: Par) -> Result<()> {
-        let (n, od, cd, ad) = (
-            self.env.num_envs(),
-            self.env.obs_dim(),
-            self.env.critic_obs_dim(),
-            self.env.action_dim(),
-        );
-        let steps = self.ppo.config.steps_per_env;
-        let r = &mut self.rollout;
-        r.steps = steps;
-        r.envs = n;
-        for (v, w) in [
-            (&mut r.obs, od),
-            (&mut r.critic_obs, cd),
-            (&mut r.actions, ad),
-            (&mut r.means, ad),
-        ] {
-            v.resize(steps * n * w, 0.0);
-        }
-        for v in [&mut r.rewards, &mut r.values, &mut r.log_probs] {
-            v.resize(steps * n, 0.0);
-        }
-        r.dones.resize(steps * n, false);
-        r.time_outs.resize(steps * n, false);
-        r.log_std = self.ppo.policy.head.log_std.value.clone();
-        let mut actions = vec![0.0f32; n * ad];
-        let (mut env_s, mut inference_s) = (0.0, 0.0);
-        for t in 0..steps {
-            let t0 = Instant::now();
-            let (obs_t, cobs_t) = (
-                &mut r.obs[t * n * od..(t + 1) * n * od],
-                &mut r.critic_obs[t * n * cd..(t + 1) * n * cd],
-            );
-            obs_t.copy_from_slice(&self.buffers.obs);
-            cobs_t.copy_from_slice(&self.buffers.critic_obs);
-            let means = &mut r.means[t * n * ad..(t + 1) * n * ad];
-            self.ppo.policy.act_inference(obs_t, n, means, par)?;
-            self.ppo.policy.head.sample(means, rng, &mut actions);
-            self.ppo
-                .policy
-                .head
-                .log_prob(means, &actions, &mut r.log_probs[t * n..(t + 1) * n]);
-            self.ppo
-                .policy
-                .evaluate(cobs_t, n, &mut r.values[t * n..(t + 1) * n], par)?;
-            r.actions[t * n * ad..(t + 1) * n * ad].copy_from_slice(&actions);
-            let t1 = Instant::now();
-            self.env.step(&actions, &mut self.buffers)?;
-            inference_s += (t1 - t0).as_secs_f64();
-            env_s += t1.elapsed().as_secs_f64();
-            for e in 0..n {
-                let i = t * n + e;
-                let reward = self.buffers.rewards[e];
-                if !reward.is_finite() {
-                    return Err(PolicyError::Env(format!("non-finite reward from env {e}")));
-                }
-                r.rewards[i] = reward;
-                r.time_outs[i] = self.buffers.truncated[e] && !self.buffers.terminated[e];
-                r.dones[i] = self.buffers.truncated[e] || self.buffers.terminated[e];
-                self.running_return[e] += f64::from(reward);
-                self.running_length[e] += 1;
-                if r.dones[i] {
-                    self.completed
-                        .push_back((self.running_return[e], self.running_length[e]));
-                    while self.completed.len() > self.window {
-                        self.completed.pop_front();
-                    }
-                    self.running_return[e] = 0.0;
-                    self.running_length[e] = 0;
-                }
-            }
-        }
-        let mut last_values = vec![0.0f32; n];
-        let t0 = Instant::now();
-        self.ppo
-            .policy
-            .evaluate(&self.buffers.critic_obs, n, &mut last_values, par)?;
-        inference_s += t0.elapsed().as_secs_f64();
-        (self.env_s, self.inference_s) = (env_s, inference_s);
-        let mut rollout = std::mem::take(&mut self.rollout);
-        self.ppo.compute_returns(&mut rollout, &last_values);
-        self.rollout = rollout;
-        Ok(())
+/// A policy's widths against an environment's: obs, critic obs and actions must match.
+pub fn check_widths(policy: &ActorCriticConfig, env: &dyn VecEnv) -> Result<()> {
+    if policy.obs_dim != env.obs_dim()
+        || policy.critic_obs_dim != env.critic_obs_dim()
+        || policy.actions != env.action_dim()
+    {
+        return Err(PolicyError::InvalidConfig {
+            name: "policy widths (obs, critic obs, actions)",
+            value: policy.obs_dim as f64,
+            reason: "must match the environment's obs_dim, critic_obs_dim and action_dim",
+        });
     }
+    Ok(())
 }
 
 impl<E: VecEnv> Algorithm for PpoTrainer<E> {
@@ -577,38 +732,30 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
     }
 
     fn iterate(&mut self, _iteration: usize, seed: u64, par: Par) -> Result<Iteration> {
-        if !self.started {
-            self.env.reset(&mut self.buffers)?;
-            self.started = true;
-        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        self.collect(&mut rng, par)?;
+        let steps = self.ppo.config.steps_per_env;
+        self.collector.collect(
+            &mut self.env,
+            &mut self.ppo.policy,
+            steps,
+            &mut rng,
+            par,
+            &mut self.rollout,
+        )?;
+        self.episodes.extend(self.collector.finished_episodes());
         let t0 = Instant::now();
-        let u = self.ppo.update(&self.rollout, &mut rng, par)?;
+        let u = self
+            .ppo
+            .learn(&mut self.rollout, &mut update_rng(seed), par)?;
         let update_s = t0.elapsed().as_secs_f64();
-        let (ret, len) = if self.completed.is_empty() {
-            (f64::NAN, f64::NAN)
-        } else {
-            let k = self.completed.len() as f64;
-            (
-                self.completed.iter().map(|c| c.0).sum::<f64>() / k,
-                self.completed.iter().map(|c| c.1 as f64).sum::<f64>() / k,
-            )
-        };
-        let mut figures = vec![
-            ("mean_return".to_string(), ret),
-            ("mean_episode_length".to_string(), len),
-            ("value_loss".to_string(), f64::from(u.value_loss)),
-            ("surrogate_loss".to_string(), f64::from(u.surrogate_loss)),
-            ("entropy".to_string(), f64::from(u.entropy)),
-            ("kl".to_string(), f64::from(u.kl)),
-            ("learning_rate".to_string(), f64::from(u.learning_rate)),
-            ("grad_norm".to_string(), f64::from(u.grad_norm)),
-            // Where the iteration's time went (the rest: returns, bookkeeping, logging).
-            ("time/env_s".to_string(), self.env_s),
-            ("time/inference_s".to_string(), self.inference_s),
+        let (env_s, inference_s) = self.collector.timings_s();
+        let mut figures = ppo_figures(&self.episodes, &u);
+        // Where the iteration's time went (the rest: returns, bookkeeping, logging).
+        figures.extend([
+            ("time/env_s".to_string(), env_s),
+            ("time/inference_s".to_string(), inference_s),
             ("time/update_s".to_string(), update_s),
-        ];
+        ]);
         let mut terms = Vec::new();
         self.env.drain_reward_terms(&mut terms);
         figures.extend(terms.into_iter().map(|(k, v)| (format!("reward/{k}"), v)));
@@ -621,36 +768,17 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
         })
     }
 
-    fn save(&self, path: &Path, mut meta: BTreeMap<String, String>) -> Result<()> {
-        let opt = &self.ppo.optimizer;
-        meta.insert("kind".into(), "actor_critic".into());
-        meta.insert("config".into(), to_json(&self.ppo.policy.config));
-        meta.insert("ppo".into(), to_json(&self.ppo.config));
-        meta.insert("adam_step".into(), opt.step.to_string());
-        meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
-        if let Some(state) = self.env.state_json() {
-            meta.insert("env_state".into(), state);
-        }
-        checkpoint::save(
-            path,
-            &self.ppo.policy,
-            &optimizer_tensors(&self.ppo.policy, opt),
-            &meta,
-        )
+    fn save(&self, path: &Path, meta: BTreeMap<String, String>) -> Result<()> {
+        self.ppo.save_checkpoint(path, meta, self.env.state_json())
     }
 
     fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
-        let meta = restore(
-            path,
-            "actor_critic",
-            &mut self.ppo.policy,
-            &mut self.ppo.optimizer,
-        )?;
+        let meta = self.ppo.restore_checkpoint(path)?;
         if let Some(state) = meta.get("env_state") {
             self.env.restore_state_json(state)?;
         }
         // The first iteration after a resume starts from fresh episodes.
-        self.started = false;
+        self.collector.restart();
         Ok(meta)
     }
 }

@@ -7,9 +7,12 @@ use std::collections::BTreeMap;
 use locotouch_policy::checkpoint;
 use locotouch_policy::{
     ActorCritic, ActorCriticConfig, CueMemoryTask, CueOracle, Dagger, DaggerConfig, Memory, Module,
-    Par, Pendulum, PolicyError, PpoConfig, PpoRunner, RunnerConfig, StepBuffers, Student,
-    StudentConfig, StudentRuntime, Threads, VecEnv,
+    Par, Pendulum, PolicyError, Ppo, PpoConfig, PpoRunner, Rollout, RolloutCollector, RunnerConfig,
+    StepBuffers, Student, StudentConfig, StudentRuntime, Threads, VecEnv, iteration_seed,
+    update_rng, worker_seed,
 };
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 fn cue_student(memory: Memory) -> StudentConfig {
     StudentConfig {
@@ -176,6 +179,111 @@ fn training_is_deterministic_and_resumes_without_losing_progress() {
     c.learn(1).unwrap();
     assert_eq!(c.iteration, 4);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_trainers_halves_apart_are_the_trainer_and_workers_concatenate() {
+    let (policy, ppo) = pendulum_setup(7);
+    let cfg = RunnerConfig {
+        progress: false,
+        seed: 7,
+        ..RunnerConfig::default()
+    };
+    let mut runner = PpoRunner::ppo(Pendulum::new(4, 7), policy.clone(), ppo.clone(), cfg).unwrap();
+    runner.learn(3).unwrap();
+
+    // The halves as a distributed run holds them: a worker (environments, collector, a copy
+    // of the networks that takes the learner's weights) and the learner.
+    let split = |workers: usize| {
+        let mut learner = Ppo::new(ppo.clone(), ActorCritic::new(policy.clone()).unwrap()).unwrap();
+        let mut envs: Vec<Pendulum> = (0..workers)
+            .map(|k| Pendulum::new(4, worker_seed(7, k)))
+            .collect();
+        let mut collectors: Vec<RolloutCollector> =
+            envs.iter().map(|e| RolloutCollector::new(e)).collect();
+        let mut copy = ActorCritic::new(policy.clone()).unwrap();
+        for it in 0..3 {
+            let seed = iteration_seed(7, it);
+            let mut parts = Vec::new();
+            for (k, (env, c)) in envs.iter_mut().zip(&mut collectors).enumerate() {
+                copy.set_flat_values(&learner.policy.flat_values()).unwrap();
+                let mut r = Rollout::default();
+                let mut rng = ChaCha8Rng::seed_from_u64(worker_seed(seed, k));
+                c.collect(
+                    env,
+                    &mut copy,
+                    ppo.steps_per_env,
+                    &mut rng,
+                    Par::Seq,
+                    &mut r,
+                )
+                .unwrap();
+                parts.push(r);
+            }
+            let mut merged = Rollout::concat_envs(&parts).unwrap();
+            assert_eq!(merged.envs, 4 * workers);
+            learner
+                .learn(&mut merged, &mut update_rng(seed), Par::Seq)
+                .unwrap();
+        }
+        learner.policy.flat_values()
+    };
+    assert_eq!(
+        split(1),
+        runner.algorithm.ppo.policy.flat_values(),
+        "one worker is the in-process trainer, to the bit"
+    );
+    let two = split(2);
+    assert_eq!(
+        two,
+        split(2),
+        "a fixed seed and worker count give the same run"
+    );
+    assert_ne!(two, split(1));
+    assert!(two.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn rollouts_concatenate_step_by_step_and_refuse_a_mismatch() {
+    let part = |envs: usize, tag: f32| Rollout {
+        steps: 2,
+        envs,
+        obs: (0..2 * envs * 3).map(|i| tag + i as f32).collect(),
+        critic_obs: (0..2 * envs).map(|i| tag + i as f32).collect(),
+        actions: vec![tag; 2 * envs],
+        means: vec![tag; 2 * envs],
+        rewards: (0..2 * envs).map(|i| tag + i as f32).collect(),
+        values: vec![tag; 2 * envs],
+        log_probs: vec![tag; 2 * envs],
+        dones: (0..2 * envs).map(|i| i % 2 == 0).collect(),
+        time_outs: vec![false; 2 * envs],
+        last_values: vec![tag; envs],
+        log_std: vec![0.5],
+        ..Rollout::default()
+    };
+    let (a, b) = (part(1, 100.0), part(2, 200.0));
+    let m = Rollout::concat_envs(&[a.clone(), b.clone()]).unwrap();
+    assert_eq!((m.steps, m.envs), (2, 3));
+    // Step 0: a's env, then b's two; step 1 likewise.
+    assert_eq!(m.rewards, vec![100.0, 200.0, 201.0, 101.0, 202.0, 203.0]);
+    assert_eq!(&m.obs[..3], &[100.0, 101.0, 102.0]);
+    assert_eq!(&m.obs[3..9], &[200.0, 201.0, 202.0, 203.0, 204.0, 205.0]);
+    assert_eq!(m.last_values, vec![100.0, 200.0, 200.0]);
+    assert_eq!(m.dones, vec![true, true, false, false, true, false]);
+    let mut stale = b.clone();
+    stale.log_std = vec![0.4];
+    assert!(
+        Rollout::concat_envs(&[a.clone(), stale]).is_err(),
+        "another policy's noise"
+    );
+    let mut short = b;
+    short.rewards.pop();
+    assert!(Rollout::concat_envs(&[a, short]).is_err());
+    assert!(Rollout::concat_envs(&[]).is_err());
+    let mut net = ActorCritic::new(ActorCriticConfig::pendulum(1)).unwrap();
+    let flat = net.flat_values();
+    assert!(net.set_flat_values(&flat[1..]).is_err());
+    assert_eq!(net.flat_values(), flat, "a wrong length changes nothing");
 }
 
 #[test]

@@ -51,7 +51,7 @@ pub fn preset(name: &str) -> PyResult<EnvConfig> {
 }
 
 /// Merges `over` into `base`: objects key by key (recursively), anything else replaced.
-fn merge(base: &mut Value, over: Value) {
+pub fn merge(base: &mut Value, over: Value) {
     match (base, over) {
         (Value::Object(b), Value::Object(o)) => {
             for (k, v) in o {

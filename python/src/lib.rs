@@ -3,7 +3,8 @@
 //! The Python package (`python/locotouch`) wraps these classes and functions in Gymnasium's
 //! interfaces; this module holds what runs in Rust: the batched environment stepped with the
 //! GIL released into NumPy arrays it owns, the shipped and trained policies, the tactile model,
-//! the gait reward, the recording format and the discrepancy diagnosis.
+//! the gait reward, the recording format and the discrepancy diagnosis, and our PPO's worker and
+//! learner halves for a distributed run.
 //!
 //! Every configuration crosses the boundary as JSON (a Python dict is `json.dumps`ed by the
 //! package) and is read by the same serde structs as the Rust crates, so an unknown field or a
@@ -14,6 +15,7 @@ mod env;
 mod errors;
 mod policy;
 mod tools;
+mod train;
 
 use pyo3::prelude::*;
 
@@ -40,5 +42,12 @@ fn _locotouch(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tools::read_recording, m)?)?;
     m.add_function(wrap_pyfunction!(tools::write_recording, m)?)?;
     m.add_function(wrap_pyfunction!(tools::diagnose_recording, m)?)?;
+    m.add_class::<train::NativePpoWorker>()?;
+    m.add_class::<train::NativePpoLearner>()?;
+    m.add_function(wrap_pyfunction!(train::train_recipe_json, m)?)?;
+    m.add_function(wrap_pyfunction!(train::iteration_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(train::worker_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(train::write_training_logs, m)?)?;
+    m.add_function(wrap_pyfunction!(train::read_training_logs, m)?)?;
     Ok(())
 }
