@@ -1,11 +1,14 @@
 """Our PPO on Ray against the in-process trainer, side by side in one run.
 
-    python python/bench/distributed_scaling.py <train binary> [envs_per_worker] [iterations]
-        [workers ...]
+    unshare --net --map-root-user python3 scripts/loopback_netns.py \
+        python3 python/bench/distributed_scaling.py <train binary> [envs_per_worker] \
+        [iterations] [workers ...]
+
+(in a loopback-only network namespace: Ray's node then listens on 127.0.0.1 alone).
 
 For each worker count (default 1, 2 and the machine's CPU count), a `DistributedPpo` run of
 the teacher's recipe (`envs_per_worker` worlds a worker, 24 steps a world, one thread a
-worker, the learner on one) on a local Ray cluster on 127.0.0.1, interleaved with the
+worker, the learner on as many threads as there are workers: they wait while it updates) on a local Ray cluster on 127.0.0.1, interleaved with the
 in-process trainer (`examples/train.rs`, the same recipe and worlds a worker, as many threads
 as the distributed run has workers). Prints, per run, samples per second (the iterations but
 the first), the seconds of an iteration in collection (the slowest worker's), in the update
@@ -61,7 +64,10 @@ def summary(logs: list[dict], per_iteration: int) -> dict:
 
 def distributed(workers: int, envs: int, iterations: int, out: Path) -> dict:
     recipe = ppo_recipe("teacher", train_env={"envs": envs, "seed": 0})
-    run = DistributedPpo(recipe, out, num_workers=workers, save_every=0)
+    # The workers wait while the learner updates: it takes their cores (as in-process).
+    run = DistributedPpo(
+        recipe, out, num_workers=workers, learner_threads=workers, save_every=0
+    )
     logs = run.train(iterations)[1:]
     run.close()
     return summary(logs, workers * envs * STEPS)
@@ -75,6 +81,7 @@ def main() -> None:
     iterations = int(sys.argv[3]) if len(sys.argv) > 3 else 6
     counts = [int(a) for a in sys.argv[4:]] or sorted({1, 2, os.cpu_count() or 2})
     ray.init(
+        address="local",  # a cluster of its own, not a running one
         _node_ip_address="127.0.0.1",
         include_dashboard=False,
         num_cpus=max(counts) + 1,
