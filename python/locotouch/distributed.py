@@ -151,10 +151,10 @@ class DistributedPpo:
             raise ValueError(f"envs_per_worker must be at least 1, got {envs_per_worker}")
         if threads_per_worker < 1 or learner_threads < 1:
             raise ValueError("threads_per_worker and learner_threads must be at least 1")
-        text = recipe if isinstance(recipe, str) else json.dumps(recipe)
+        given = json.loads(recipe) if isinstance(recipe, str) else dict(recipe)
         # Checked and completed by the Rust structs (widths from the environment).
         self.recipe: dict[str, Any] = json.loads(
-            _native.train_recipe_json(json.loads(text)["task"], text)
+            _native.train_recipe_json(str(given.get("task", "teacher")), json.dumps(given))
         )
         self._recipe_json = json.dumps(self.recipe)
         self.out_dir = Path(out_dir)
