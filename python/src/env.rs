@@ -9,7 +9,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 
 use crate::config;
-use crate::errors::{ClosedError, ConfigError, env_err, json_err};
+use crate::errors::{ClosedError, env_err, json_err};
 
 /// The environment's state (gone once closed).
 struct Inner {
@@ -21,13 +21,8 @@ struct Inner {
 
 impl Inner {
     fn run<T: Send>(&mut self, f: impl FnOnce(&mut BatchEnv) -> T + Send) -> T {
-        match &self.pool {
-            Some(pool) => {
-                let batch = &mut self.batch;
-                pool.install(|| f(batch))
-            }
-            None => f(&mut self.batch),
-        }
+        let batch = &mut self.batch;
+        crate::pool::install(&self.pool, || f(batch))
     }
 }
 
@@ -124,26 +119,9 @@ impl NativeBatchEnv {
         threads: Option<usize>,
         keep_final: bool,
     ) -> PyResult<Inner> {
-        let pool = match threads {
-            None => None,
-            Some(0) => {
-                return Err(ConfigError::new_err(
-                    "num_threads: 0 threads (None uses rayon's global pool)",
-                ));
-            }
-            Some(k) => Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(k)
-                    .build()
-                    .map_err(|e| PyRuntimeError::new_err(format!("thread pool: {e}")))?,
-            ),
-        };
-        let make = || BatchEnv::new(config.clone(), n, seed);
-        let mut batch = match &pool {
-            Some(p) => p.install(make),
-            None => make(),
-        }
-        .map_err(env_err)?;
+        let pool = crate::pool::thread_pool(threads)?;
+        let mut batch = crate::pool::install(&pool, || BatchEnv::new(config.clone(), n, seed))
+            .map_err(env_err)?;
         batch.set_keep_final_observations(keep_final);
         Ok(Inner { batch, pool })
     }

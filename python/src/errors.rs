@@ -55,3 +55,16 @@ pub fn gait_err(e: locotouch_gait::GaitError) -> PyErr {
 pub fn json_err(e: serde_json::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
+
+/// A policy-crate error (the trainer's halves): configurations `ConfigError`, bad sizes
+/// `ValueError`, files and checkpoints `OSError`, the rest `RuntimeError`.
+pub fn policy_err(e: locotouch_policy::PolicyError) -> PyErr {
+    use locotouch_policy::PolicyError as E;
+    let text = e.to_string();
+    match e {
+        E::InvalidConfig { .. } => ConfigError::new_err(text),
+        E::Shape { .. } => PyValueError::new_err(text),
+        E::Io { .. } | E::Checkpoint { .. } => PyOSError::new_err(text),
+        _ => PyRuntimeError::new_err(text),
+    }
+}

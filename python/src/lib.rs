@@ -14,6 +14,7 @@ mod config;
 mod env;
 mod errors;
 mod policy;
+mod pool;
 mod tools;
 mod train;
 

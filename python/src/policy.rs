@@ -64,7 +64,8 @@ fn default_checkpoint(dir: &Path, student: bool) -> PyResult<PathBuf> {
     )))
 }
 
-fn threads_of(n: usize) -> Threads {
+/// The matrix products' threads for a thread count (1 or fewer: one thread).
+pub fn threads_of(n: usize) -> Threads {
     if n <= 1 {
         Threads::Single
     } else {

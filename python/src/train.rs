@@ -22,45 +22,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::config;
-use crate::errors::{ConfigError, json_err};
-
-/// A policy-crate error as the Python exception a user expects.
-pub fn policy_err(e: PolicyError) -> PyErr {
-    let text = e.to_string();
-    match e {
-        PolicyError::InvalidConfig { .. } => ConfigError::new_err(text),
-        PolicyError::Shape { .. } => PyValueError::new_err(text),
-        PolicyError::Io { .. } | PolicyError::Checkpoint { .. } => PyOSError::new_err(text),
-        _ => PyRuntimeError::new_err(text),
-    }
-}
+use crate::errors::{ConfigError, json_err, policy_err};
+use crate::policy::threads_of;
+use crate::pool::{install, thread_pool};
 
 /// A thread pool of `threads` threads (`None`: rayon's global pool), and the matrix products'
 /// parallelism on it.
 fn pool_of(threads: Option<usize>) -> PyResult<(Option<rayon::ThreadPool>, Threads)> {
-    match threads {
-        None => Ok((None, Threads::Single)),
-        Some(0) => Err(ConfigError::new_err("num_threads: at least 1")),
-        Some(k) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(k)
-                .build()
-                .map_err(|e| PyRuntimeError::new_err(format!("thread pool: {e}")))?;
-            let threads = if k == 1 {
-                Threads::Single
-            } else {
-                Threads::Count(k)
-            };
-            Ok((Some(pool), threads))
-        }
-    }
-}
-
-fn install<T: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> T + Send) -> T {
-    match pool {
-        Some(p) => p.install(f),
-        None => f(),
-    }
+    let pool = thread_pool(threads)?;
+    Ok((pool, threads_of(threads.unwrap_or(1))))
 }
 
 /// The training recipe of `examples/train.rs` for `task` (the CPU networks 256-128-64, 256
