@@ -32,13 +32,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use locotouch_env::distill::{
-    DistillBatch, DistillEnvConfig, DistillRecipe, TactileInput, load_student, student_env,
-};
+use locotouch_env::distill::{DistillBatch, DistillRecipe, TactileInput, load_student};
 use locotouch_env::training::{TrainRecipe, load_actor_critic};
 use locotouch_policy::{
-    Dagger, DaggerConfig, DaggerTrainer, DistillEnv, Runner, RunnerConfig, Student, StudentConfig,
-    Teacher, Threads, read_csv,
+    Dagger, DaggerTrainer, DistillEnv, Runner, RunnerConfig, Student, Teacher, Threads, read_csv,
 };
 
 type Error = Box<dyn std::error::Error>;
@@ -52,34 +49,35 @@ struct Args {
     /// Output directory.
     #[arg(long, default_value = "runs/student")]
     out: PathBuf,
-    /// Worlds stepped together.
-    #[arg(long, default_value_t = 256)]
-    envs: usize,
-    /// Steps of completed teacher-driven episodes in iteration 0.
-    #[arg(long, default_value_t = 200_000)]
-    bc_steps: usize,
-    /// DAgger iterations after behaviour cloning.
-    #[arg(long, default_value_t = 6)]
-    dagger_iterations: usize,
-    /// Steps of completed student-driven episodes per DAgger iteration.
-    #[arg(long, default_value_t = 100_000)]
-    steps_per_iteration: usize,
-    /// Passes over the buffer in iteration 0 (behaviour cloning).
-    #[arg(long, default_value_t = 8)]
-    bc_epochs: usize,
+    /// Worlds stepped together [default: 256].
+    #[arg(long)]
+    envs: Option<usize>,
+    /// Steps of completed teacher-driven episodes in iteration 0 [default: 200000].
+    #[arg(long)]
+    bc_steps: Option<usize>,
+    /// DAgger iterations after behaviour cloning [default: 6].
+    #[arg(long)]
+    dagger_iterations: Option<usize>,
+    /// Steps of completed student-driven episodes per DAgger iteration [default: 100000].
+    #[arg(long)]
+    steps_per_iteration: Option<usize>,
+    /// Passes over the buffer in iteration 0 (behaviour cloning) [default: 8].
+    #[arg(long)]
+    bc_epochs: Option<usize>,
     /// Passes over the buffer in DAgger iteration `i`: `--epochs-base +
-    /// --epochs-per-iteration * i`.
-    #[arg(long, default_value_t = 3)]
-    epochs_base: usize,
-    /// See `--epochs-base`.
-    #[arg(long, default_value_t = 0)]
-    epochs_per_iteration: usize,
-    /// Padded steps per training batch.
-    #[arg(long, default_value_t = 4000)]
-    batch_steps: usize,
-    /// AdamW learning rate (the authors' 5e-4 with some 100 times more updates).
-    #[arg(long, default_value_t = 1e-3)]
-    learning_rate: f32,
+    /// --epochs-per-iteration * i` [default: 3].
+    #[arg(long)]
+    epochs_base: Option<usize>,
+    /// See `--epochs-base` [default: 0].
+    #[arg(long)]
+    epochs_per_iteration: Option<usize>,
+    /// Padded steps per training batch [default: 4000].
+    #[arg(long)]
+    batch_steps: Option<usize>,
+    /// AdamW learning rate (the authors' 5e-4 with some 100 times more updates)
+    /// [default: 0.001].
+    #[arg(long)]
+    learning_rate: Option<f32>,
     /// Train the ablation whose tactile input is all zeros.
     #[arg(long)]
     no_tactile: bool,
@@ -119,36 +117,28 @@ fn export<E: DistillEnv, T: Teacher>(
     Ok(())
 }
 
+/// `DistillRecipe::for_teacher` with the arguments given over it.
 fn recipe(args: &Args, teacher: &TrainRecipe) -> DistillRecipe {
-    DistillRecipe {
-        teacher: args.teacher.display().to_string(),
-        env: student_env(&teacher.env),
-        distill_env: DistillEnvConfig {
-            envs: args.envs,
-            seed: args.seed,
-            tactile: if args.no_tactile {
-                TactileInput::Zeros
-            } else {
-                TactileInput::Skin
-            },
-        },
-        student: StudentConfig {
-            seed: args.seed,
-            ..StudentConfig::default()
-        },
-        dagger: DaggerConfig {
-            bc_steps: args.bc_steps,
-            dagger_iterations: args.dagger_iterations,
-            steps_per_iteration: args.steps_per_iteration,
-            epochs_base: args.epochs_base,
-            bc_epochs: Some(args.bc_epochs),
-            epochs_per_iteration: args.epochs_per_iteration,
-            batch_steps: args.batch_steps,
-            learning_rate: args.learning_rate,
-            seed: args.seed,
-            ..DaggerConfig::default()
-        },
+    let mut r = DistillRecipe::for_teacher(&args.teacher.display().to_string(), teacher, args.seed);
+    let d = &mut r.dagger;
+    let set = |field: &mut usize, arg: Option<usize>| *field = arg.unwrap_or(*field);
+    set(&mut r.distill_env.envs, args.envs);
+    set(&mut d.bc_steps, args.bc_steps);
+    set(&mut d.dagger_iterations, args.dagger_iterations);
+    set(&mut d.steps_per_iteration, args.steps_per_iteration);
+    set(&mut d.epochs_base, args.epochs_base);
+    set(&mut d.epochs_per_iteration, args.epochs_per_iteration);
+    set(&mut d.batch_steps, args.batch_steps);
+    if let Some(e) = args.bc_epochs {
+        d.bc_epochs = Some(e);
     }
+    if let Some(lr) = args.learning_rate {
+        d.learning_rate = lr;
+    }
+    if args.no_tactile {
+        r.distill_env.tactile = TactileInput::Zeros;
+    }
+    r
 }
 
 fn main() -> Result<(), Error> {

@@ -12,8 +12,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# Ray for the distributed trainer's tests (a local cluster on 127.0.0.1; usage statistics off).
+# Ray for the distributed trainers' tests (a local cluster on 127.0.0.1; usage statistics off),
+# safetensors for writing networks trained elsewhere as a model directory.
 python3 -m pip install --quiet --disable-pip-version-check "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" \
+  "safetensors>=0.4" \
   "ray>=2.40"
 export RAY_USAGE_STATS_ENABLED=0
 

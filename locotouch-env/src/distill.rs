@@ -205,6 +205,46 @@ pub struct DistillRecipe {
 }
 
 impl DistillRecipe {
+    /// The recipe `examples/distill.rs` starts from for the teacher in `teacher_dir` (whose
+    /// recipe is `teacher`), sized for a 2-core CPU: the authors' distillation environment
+    /// ([`student_env`]), 256 worlds, the paper's student ([`StudentConfig::default`]), and
+    /// behaviour cloning on 200,000 teacher steps, then 6 DAgger iterations of 100,000 student
+    /// steps; 8 passes
+    /// over the buffer after behaviour cloning, 3 after each DAgger iteration; batches of
+    /// 4,000 padded steps; AdamW at 1e-3 (the authors' 5e-4 with some 100 times more
+    /// updates). Everything seeded `seed` (worlds, student initialisation, batch order).
+    pub fn for_teacher(
+        teacher_dir: &str,
+        teacher: &crate::training::TrainRecipe,
+        seed: u64,
+    ) -> Self {
+        DistillRecipe {
+            teacher: teacher_dir.to_string(),
+            env: student_env(&teacher.env),
+            distill_env: DistillEnvConfig {
+                envs: 256,
+                seed,
+                tactile: TactileInput::Skin,
+            },
+            student: StudentConfig {
+                seed,
+                ..StudentConfig::default()
+            },
+            dagger: DaggerConfig {
+                bc_steps: 200_000,
+                dagger_iterations: 6,
+                steps_per_iteration: 100_000,
+                epochs_base: 3,
+                bc_epochs: Some(8),
+                epochs_per_iteration: 0,
+                batch_steps: 4000,
+                learning_rate: 1e-3,
+                seed,
+                ..DaggerConfig::default()
+            },
+        }
+    }
+
     /// The file name in a model directory (the same as a [`crate::training::TrainRecipe`]'s:
     /// the two are told apart by their fields).
     pub const FILE: &'static str = "config.json";

@@ -135,6 +135,18 @@ impl Default for DaggerConfig {
     }
 }
 
+impl DaggerConfig {
+    /// Steps of completed episodes iteration `iteration` collects: `bc_steps` in iteration 0,
+    /// `steps_per_iteration` after.
+    pub fn iteration_steps(&self, iteration: usize) -> usize {
+        if iteration == 0 {
+            self.bc_steps
+        } else {
+            self.steps_per_iteration
+        }
+    }
+}
+
 /// The tactile inputs of one episode, time-major.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TactileFrames {
@@ -253,7 +265,7 @@ impl TactileFrames {
 }
 
 /// One recorded episode: student inputs and teacher labels, time-major.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Episode {
     /// Steps.
     pub len: usize,
@@ -313,12 +325,329 @@ pub struct Collection {
     pub mse: f32,
 }
 
+impl Collection {
+    /// The collections of several workers as one: counts summed, the action MSE averaged
+    /// over every environment step.
+    pub fn merge(parts: &[Collection]) -> Collection {
+        let env_steps: usize = parts.iter().map(|c| c.env_steps).sum();
+        let weighted: f64 = parts
+            .iter()
+            .map(|c| f64::from(c.mse) * c.env_steps as f64)
+            .sum();
+        Collection {
+            completed_steps: parts.iter().map(|c| c.completed_steps).sum(),
+            episodes: parts.iter().map(|c| c.episodes).sum(),
+            terminated: parts.iter().map(|c| c.terminated).sum(),
+            env_steps,
+            mse: (weighted / env_steps.max(1) as f64) as f32,
+        }
+    }
+}
+
 /// Episodes in flight between collections: the environments' observations, each one's
 /// episode so far and the acting student's memory.
 struct InFlight {
     obs: DistillObs,
     current: Vec<Episode>,
     runtime: StudentRuntime,
+}
+
+/// The collecting half of [`Dagger`], usable apart from its buffer and optimiser (a
+/// distributed run's workers): it steps a [`DistillEnv`] with the teacher or a student,
+/// labels every step with the teacher's action and hands out the completed episodes. Between
+/// calls the episodes still running stay in flight (see [`Dagger::collect_continuing`]).
+pub struct DaggerCollector {
+    in_flight: Option<InFlight>,
+    max_episode_steps: usize,
+    par: Par,
+}
+
+impl DaggerCollector {
+    /// A collector that refuses episodes longer than `max_episode_steps` (see
+    /// [`DaggerConfig::max_episode_steps`]), its student stepped with `par`.
+    pub fn new(max_episode_steps: usize, par: Par) -> Self {
+        Self {
+            in_flight: None,
+            max_episode_steps,
+            par,
+        }
+    }
+
+    /// Forgets the episodes in flight: the next collection resets every environment.
+    pub fn restart(&mut self) {
+        self.in_flight = None;
+    }
+
+    /// Steps of the episodes in flight (taken, not yet handed out).
+    pub fn in_flight_steps(&self) -> usize {
+        self.in_flight
+            .as_ref()
+            .map_or(0, |f| f.current.iter().map(|e| e.len).sum())
+    }
+
+    /// Collects until the episodes completed in this call hold at least `steps` steps and
+    /// appends them to `out` in the order they ended; `student` acts when `student_acts`
+    /// (its memory carried over for the episodes in flight), else the teacher. The first
+    /// call, and the first after [`DaggerCollector::restart`] or with an `env` of another
+    /// size, resets every environment.
+    pub fn collect(
+        &mut self,
+        env: &mut dyn DistillEnv,
+        teacher: &mut dyn Teacher,
+        student: &Student,
+        steps: usize,
+        student_acts: bool,
+        out: &mut Vec<Episode>,
+    ) -> Result<Collection> {
+        let mut state = match self.in_flight.take() {
+            Some(mut s) if s.current.len() == env.num_envs() => {
+                s.runtime.replace_student(student.clone())?;
+                s
+            }
+            _ => fresh_collection(env, student, self.par)?,
+        };
+        let got = collect_into(
+            env,
+            teacher,
+            steps,
+            student_acts,
+            self.max_episode_steps,
+            &mut state,
+            out,
+        )?;
+        self.in_flight = Some(state);
+        Ok(got)
+    }
+}
+
+fn fresh_collection(env: &mut dyn DistillEnv, student: &Student, par: Par) -> Result<InFlight> {
+    let n = env.num_envs();
+    let (p, t, to, a) = (
+        env.proprio_dim(),
+        env.tactile_dim(),
+        env.teacher_obs_dim(),
+        env.action_dim(),
+    );
+    let sc = &student.config;
+    check_len("student proprio width vs env", sc.proprio_dim, p)?;
+    check_len("student tactile width vs env", sc.tactile_dim(), t)?;
+    check_len("student actions vs env", sc.actions, a)?;
+    let mut obs = DistillObs {
+        proprio: vec![0.0; n * p],
+        tactile: vec![0.0; n * t],
+        teacher: vec![0.0; n * to],
+    };
+    env.reset(&mut obs)?;
+    Ok(InFlight {
+        obs,
+        current: vec![Episode::new(t); n],
+        runtime: StudentRuntime::new(student.clone(), n, par)?,
+    })
+}
+
+fn collect_into(
+    env: &mut dyn DistillEnv,
+    teacher: &mut dyn Teacher,
+    steps: usize,
+    student_acts: bool,
+    max_episode_steps: usize,
+    state: &mut InFlight,
+    out: &mut Vec<Episode>,
+) -> Result<Collection> {
+    let n = env.num_envs();
+    let (p, t, a) = (env.proprio_dim(), env.tactile_dim(), env.action_dim());
+    let InFlight {
+        obs,
+        current,
+        runtime,
+    } = state;
+    let mut labels = vec![0.0f32; n * a];
+    let mut student_actions = vec![0.0f32; n * a];
+    let mut dones = vec![false; n];
+    let mut terminated = vec![false; n];
+    let (mut sq, mut count) = (0.0f64, 0usize);
+    let mut got = Collection::default();
+    while got.completed_steps < steps {
+        teacher.act(&obs.teacher, n, &mut labels)?;
+        // The memory is advanced whoever acts, so that it is right when the student
+        // takes over an episode in flight.
+        runtime.step(&obs.proprio, &obs.tactile, &mut student_actions)?;
+        for (e, ep) in current.iter_mut().enumerate() {
+            ep.proprio
+                .extend_from_slice(&obs.proprio[e * p..(e + 1) * p]);
+            ep.tactile.push(&obs.tactile[e * t..(e + 1) * t])?;
+            ep.labels.extend_from_slice(&labels[e * a..(e + 1) * a]);
+            ep.len += 1;
+        }
+        let acting = if student_acts {
+            &student_actions
+        } else {
+            &labels
+        };
+        for (x, y) in acting.iter().zip(&labels) {
+            sq += f64::from((x - y) * (x - y));
+        }
+        count += labels.len();
+        env.step(acting, obs, &mut dones, &mut terminated)?;
+        got.env_steps += n;
+        for e in 0..n {
+            if dones[e] {
+                got.completed_steps += current[e].len;
+                got.episodes += 1;
+                got.terminated += usize::from(terminated[e]);
+                out.push(std::mem::replace(&mut current[e], Episode::new(t)));
+                runtime.reset_one(e);
+            } else if current[e].len >= max_episode_steps {
+                return Err(PolicyError::InvalidConfig {
+                    name: "max_episode_steps",
+                    value: max_episode_steps as f64,
+                    reason: "an environment's episode ran longer: its episodes must end",
+                });
+            }
+        }
+    }
+    got.mse = (sq / count.max(1) as f64) as f32;
+    Ok(got)
+}
+
+/// The tactile frames of an [`EpisodeBatch`], every episode's one after the other.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PackedTactile {
+    /// Every episode's frames were bits: `width.div_ceil(8)` bytes a step (as
+    /// [`TactileFrames::Bits`]).
+    Bits(Vec<u8>),
+    /// Some episode's were not: `width` values a step.
+    Dense(Vec<f32>),
+}
+
+impl Default for PackedTactile {
+    fn default() -> Self {
+        PackedTactile::Bits(Vec::new())
+    }
+}
+
+/// Episodes packed into flat arrays, time-major within each episode and one episode after
+/// the other: what a distributed run's workers send the learner (a few arrays instead of
+/// thousands of small ones). [`EpisodeBatch::unpack`] gives back the very episodes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EpisodeBatch {
+    /// Proprioception values a step.
+    pub proprio_dim: usize,
+    /// Tactile values a step.
+    pub tactile_dim: usize,
+    /// Action values a step.
+    pub actions: usize,
+    /// Each episode's steps.
+    pub lengths: Vec<usize>,
+    /// `[steps, proprio_dim]`.
+    pub proprio: Vec<f32>,
+    /// `[steps, actions]`, the teacher's actions.
+    pub labels: Vec<f32>,
+    /// The tactile frames.
+    pub tactile: PackedTactile,
+}
+
+impl EpisodeBatch {
+    /// Packs `episodes` (each `proprio_dim`, `tactile_dim` and `actions` wide); an episode of
+    /// other widths is an error.
+    pub fn pack(
+        episodes: &[Episode],
+        proprio_dim: usize,
+        tactile_dim: usize,
+        actions: usize,
+    ) -> Result<Self> {
+        let steps: usize = episodes.iter().map(|e| e.len).sum();
+        let bits = episodes
+            .iter()
+            .all(|e| matches!(e.tactile, TactileFrames::Bits { .. }));
+        let mut out = EpisodeBatch {
+            proprio_dim,
+            tactile_dim,
+            actions,
+            lengths: Vec::with_capacity(episodes.len()),
+            proprio: Vec::with_capacity(steps * proprio_dim),
+            labels: Vec::with_capacity(steps * actions),
+            tactile: if bits {
+                PackedTactile::Bits(Vec::with_capacity(steps * tactile_dim.div_ceil(8)))
+            } else {
+                PackedTactile::Dense(Vec::with_capacity(steps * tactile_dim))
+            },
+        };
+        let mut frame = vec![0.0f32; tactile_dim];
+        for ep in episodes {
+            check_len(
+                "episode proprioception",
+                ep.len * proprio_dim,
+                ep.proprio.len(),
+            )?;
+            check_len("episode labels", ep.len * actions, ep.labels.len())?;
+            check_len("episode tactile width", tactile_dim, ep.tactile.width())?;
+            check_len("episode tactile frames", ep.len, ep.tactile.len())?;
+            out.lengths.push(ep.len);
+            out.proprio.extend_from_slice(&ep.proprio);
+            out.labels.extend_from_slice(&ep.labels);
+            match &mut out.tactile {
+                // (every episode's frames are bits here)
+                PackedTactile::Bits(b) => {
+                    if let TactileFrames::Bits { bytes, .. } = &ep.tactile {
+                        b.extend_from_slice(bytes);
+                    }
+                }
+                PackedTactile::Dense(v) => {
+                    for s in 0..ep.len {
+                        ep.tactile.write(s, &mut frame);
+                        v.extend_from_slice(&frame);
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Steps of every episode.
+    pub fn steps(&self) -> usize {
+        self.lengths.iter().sum()
+    }
+
+    /// The episodes back, each stored as [`TactileFrames::push`] stores it (bits where every
+    /// value is 0 or 1): the packed ones exactly. Arrays of lengths that do not match
+    /// `lengths` and the widths are an error.
+    pub fn unpack(&self) -> Result<Vec<Episode>> {
+        let steps = self.steps();
+        let (p, t, a) = (self.proprio_dim, self.tactile_dim, self.actions);
+        check_len("packed proprioception", steps * p, self.proprio.len())?;
+        check_len("packed labels", steps * a, self.labels.len())?;
+        let row_bytes = t.div_ceil(8);
+        match &self.tactile {
+            PackedTactile::Bits(b) => check_len("packed tactile bits", steps * row_bytes, b.len())?,
+            PackedTactile::Dense(v) => check_len("packed tactile values", steps * t, v.len())?,
+        }
+        let mut out = Vec::with_capacity(self.lengths.len());
+        let mut at = 0;
+        for &len in &self.lengths {
+            let tactile = match &self.tactile {
+                PackedTactile::Bits(b) => TactileFrames::Bits {
+                    width: t,
+                    bytes: b[at * row_bytes..(at + len) * row_bytes].to_vec(),
+                },
+                PackedTactile::Dense(v) => {
+                    let mut frames = TactileFrames::new(t);
+                    for frame in v[at * t..(at + len) * t].chunks_exact(t.max(1)) {
+                        frames.push(frame)?;
+                    }
+                    frames
+                }
+            };
+            out.push(Episode {
+                len,
+                proprio: self.proprio[at * p..(at + len) * p].to_vec(),
+                tactile,
+                labels: self.labels[at * a..(at + len) * a].to_vec(),
+            });
+            at += len;
+        }
+        Ok(out)
+    }
 }
 
 /// The trainer: the student, its optimiser and the aggregated buffer.
@@ -336,7 +665,7 @@ pub struct Dagger {
     /// A training batch's proprioception, tactile maps, labels and mask (reused).
     batch: [Vec<f32>; 4],
     /// The episodes [`Dagger::collect_continuing`] left running.
-    in_flight: Option<InFlight>,
+    collector: DaggerCollector,
     par: Par,
 }
 
@@ -359,6 +688,7 @@ impl Dagger {
             },
             &student,
         );
+        let collector = DaggerCollector::new(config.max_episode_steps, par);
         Ok(Self {
             config,
             student,
@@ -366,7 +696,7 @@ impl Dagger {
             buffer: Vec::new(),
             blocks: SequenceBlocks::default(),
             batch: Default::default(),
-            in_flight: None,
+            collector,
             par,
         })
     }
@@ -433,8 +763,15 @@ impl Dagger {
         steps: usize,
         student_acts: bool,
     ) -> Result<Collection> {
-        let mut state = self.fresh_collection(env)?;
-        self.collect_into(env, teacher, steps, student_acts, &mut state)
+        let mut once = DaggerCollector::new(self.config.max_episode_steps, self.par);
+        once.collect(
+            env,
+            teacher,
+            &self.student,
+            steps,
+            student_acts,
+            &mut self.buffer,
+        )
     }
 
     /// [`Dagger::collect`] that goes on where the last `collect_continuing` on the same `env`
@@ -449,112 +786,33 @@ impl Dagger {
         steps: usize,
         student_acts: bool,
     ) -> Result<Collection> {
-        let mut state = match self.in_flight.take() {
-            Some(mut s) if s.current.len() == env.num_envs() => {
-                s.runtime.replace_student(self.student.clone())?;
-                s
-            }
-            _ => self.fresh_collection(env)?,
-        };
-        let got = self.collect_into(env, teacher, steps, student_acts, &mut state)?;
-        self.in_flight = Some(state);
-        Ok(got)
+        // (the limit as the configuration says now)
+        self.collector.max_episode_steps = self.config.max_episode_steps;
+        self.collector.collect(
+            env,
+            teacher,
+            &self.student,
+            steps,
+            student_acts,
+            &mut self.buffer,
+        )
     }
 
     /// Forgets the episodes [`Dagger::collect_continuing`] left running (the next call resets
     /// every environment).
     pub fn drop_in_flight(&mut self) {
-        self.in_flight = None;
+        self.collector.restart();
     }
 
-    fn fresh_collection(&self, env: &mut dyn DistillEnv) -> Result<InFlight> {
-        let n = env.num_envs();
-        let (p, t, to, a) = (
-            env.proprio_dim(),
-            env.tactile_dim(),
-            env.teacher_obs_dim(),
-            env.action_dim(),
-        );
-        let sc = &self.student.config;
-        check_len("student proprio width vs env", sc.proprio_dim, p)?;
-        check_len("student tactile width vs env", sc.tactile_dim(), t)?;
-        check_len("student actions vs env", sc.actions, a)?;
-        let mut obs = DistillObs {
-            proprio: vec![0.0; n * p],
-            tactile: vec![0.0; n * t],
-            teacher: vec![0.0; n * to],
-        };
-        env.reset(&mut obs)?;
-        Ok(InFlight {
-            obs,
-            current: vec![Episode::new(t); n],
-            runtime: StudentRuntime::new(self.student.clone(), n, self.par)?,
-        })
-    }
-
-    fn collect_into(
-        &mut self,
-        env: &mut dyn DistillEnv,
-        teacher: &mut dyn Teacher,
-        steps: usize,
-        student_acts: bool,
-        state: &mut InFlight,
-    ) -> Result<Collection> {
-        let n = env.num_envs();
-        let (p, t, a) = (env.proprio_dim(), env.tactile_dim(), env.action_dim());
-        let InFlight {
-            obs,
-            current,
-            runtime,
-        } = state;
-        let mut labels = vec![0.0f32; n * a];
-        let mut student_actions = vec![0.0f32; n * a];
-        let mut dones = vec![false; n];
-        let mut terminated = vec![false; n];
-        let (mut sq, mut count) = (0.0f64, 0usize);
-        let mut got = Collection::default();
-        while got.completed_steps < steps {
-            teacher.act(&obs.teacher, n, &mut labels)?;
-            // The memory is advanced whoever acts, so that it is right when the student
-            // takes over an episode in flight.
-            runtime.step(&obs.proprio, &obs.tactile, &mut student_actions)?;
-            for (e, ep) in current.iter_mut().enumerate() {
-                ep.proprio
-                    .extend_from_slice(&obs.proprio[e * p..(e + 1) * p]);
-                ep.tactile.push(&obs.tactile[e * t..(e + 1) * t])?;
-                ep.labels.extend_from_slice(&labels[e * a..(e + 1) * a]);
-                ep.len += 1;
-            }
-            let acting = if student_acts {
-                &student_actions
-            } else {
-                &labels
-            };
-            for (x, y) in acting.iter().zip(&labels) {
-                sq += f64::from((x - y) * (x - y));
-            }
-            count += labels.len();
-            env.step(acting, obs, &mut dones, &mut terminated)?;
-            got.env_steps += n;
-            for e in 0..n {
-                if dones[e] {
-                    got.completed_steps += current[e].len;
-                    got.episodes += 1;
-                    got.terminated += usize::from(terminated[e]);
-                    self.buffer
-                        .push(std::mem::replace(&mut current[e], Episode::new(t)));
-                    runtime.reset_one(e);
-                } else if current[e].len >= self.config.max_episode_steps {
-                    return Err(PolicyError::InvalidConfig {
-                        name: "max_episode_steps",
-                        value: self.config.max_episode_steps as f64,
-                        reason: "an environment's episode ran longer: its episodes must end",
-                    });
-                }
-            }
+    /// The training of iteration `iteration` on the whole buffer: [`Dagger::epochs`] passes,
+    /// pass `e` shuffled by `seed ^ e`; returns the last pass's loss (NaN for no pass). The
+    /// runner's DAgger calls it with the iteration's seed.
+    pub fn train_iteration(&mut self, iteration: usize, seed: u64) -> Result<f32> {
+        let mut loss = f32::NAN;
+        for e in 0..self.epochs(iteration) {
+            loss = self.train_epoch(seed ^ e as u64)?;
         }
-        got.mse = (sq / count.max(1) as f64) as f32;
-        Ok(got)
+        Ok(loss)
     }
 
     /// One pass over the buffer in batches of whole episodes; returns the mean loss. The
@@ -904,10 +1162,7 @@ mod tests {
         let second = dagger
             .collect_continuing(&mut env, &mut CueOracle, 7, true)
             .unwrap();
-        let in_flight: usize = dagger
-            .in_flight
-            .as_ref()
-            .map_or(0, |f| f.current.iter().map(|e| e.len).sum());
+        let in_flight = dagger.collector.in_flight_steps();
         assert_eq!(
             first.env_steps + second.env_steps,
             dagger.buffer_steps() + in_flight

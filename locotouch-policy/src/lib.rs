@@ -43,8 +43,9 @@ mod tensor;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig};
 pub use dagger::{
-    Collection, CueMemoryTask, CueOracle, Dagger, DaggerConfig, DaggerStats, DistillEnv,
-    DistillObs, Episode, TactileFrames, Teacher, masked_mse,
+    Collection, CueMemoryTask, CueOracle, Dagger, DaggerCollector, DaggerConfig, DaggerStats,
+    DistillEnv, DistillObs, Episode, EpisodeBatch, PackedTactile, TactileFrames, Teacher,
+    masked_mse,
 };
 pub use data_parallel::{SEQUENCES_PER_BLOCK, SequenceBlocks};
 pub use distributions::{GaussianHead, kl_divergence, standard_normal};
@@ -59,8 +60,8 @@ pub use param::{Module, Param};
 pub use ppo::{LrSchedule, Ppo, PpoConfig, Rollout, UpdateStats, update_rng};
 pub use runner::{
     Algorithm, DaggerTrainer, EpisodeWindow, Iteration, IterationLog, PpoRunner, PpoTrainer,
-    RolloutCollector, Runner, RunnerConfig, check_widths, iteration_seed, ppo_figures, read_csv,
-    worker_seed, write_csv,
+    RolloutCollector, Runner, RunnerConfig, check_widths, dagger_figures, iteration_seed,
+    ppo_figures, read_csv, worker_seed, write_csv,
 };
 pub use student::{Memory, Student, StudentCache, StudentConfig, StudentRuntime};
 pub use tensor::{Par, Threads, gemm};

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::actor_critic::{ActorCritic, ActorCriticConfig};
 use crate::checkpoint;
-use crate::dagger::{Dagger, DistillEnv, Teacher};
+use crate::dagger::{Collection, Dagger, DistillEnv, Teacher};
 use crate::env::{StepBuffers, VecEnv};
 use crate::error::{PolicyError, Result};
 use crate::optim::Adam;
@@ -783,6 +783,72 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
     }
 }
 
+/// The figures of one DAgger iteration as the runner logs them: the training loss of its
+/// last pass, the collection's figures (`collection_mse`, `collected_steps`, `episodes`,
+/// `terminated_share`, `mean_episode_steps`), the buffer's size, the passes, and the seconds
+/// spent collecting and training. A distributed run's learner logs the same.
+pub fn dagger_figures(
+    dagger: &Dagger,
+    iteration: usize,
+    got: &Collection,
+    loss: f32,
+    collect_s: f64,
+    train_s: f64,
+) -> Vec<(String, f64)> {
+    let epochs = dagger.epochs(iteration);
+    let buffer = dagger.buffer_steps();
+    vec![
+        ("train_loss".into(), f64::from(loss)),
+        ("collection_mse".into(), f64::from(got.mse)),
+        ("collected_steps".into(), got.completed_steps as f64),
+        ("episodes".into(), got.episodes as f64),
+        (
+            "terminated_share".into(),
+            got.terminated as f64 / got.episodes.max(1) as f64,
+        ),
+        (
+            "mean_episode_steps".into(),
+            got.completed_steps as f64 / got.episodes.max(1) as f64,
+        ),
+        ("buffer_steps".into(), buffer as f64),
+        ("buffer_mb".into(), dagger.buffer_bytes() as f64 / 1e6),
+        ("epochs".into(), epochs as f64),
+        ("collect_s".into(), collect_s),
+        ("train_s".into(), train_s),
+        (
+            "train_us_per_step".into(),
+            1e6 * train_s / (epochs * buffer).max(1) as f64,
+        ),
+    ]
+}
+
+impl Dagger {
+    /// Writes the student, the AdamW state and `meta` (plus the kind, the student's and
+    /// DAgger's configs, the AdamW step and learning rate) to `path`: the checkpoint
+    /// [`DaggerTrainer`] writes and [`Dagger::restore_checkpoint`] reads. The buffer is not
+    /// stored.
+    pub fn save_checkpoint(&self, path: &Path, mut meta: BTreeMap<String, String>) -> Result<()> {
+        let opt = &self.optimizer;
+        meta.insert("kind".into(), "student".into());
+        meta.insert("config".into(), to_json(&self.student.config));
+        meta.insert("dagger".into(), to_json(&self.config));
+        meta.insert("adam_step".into(), opt.step.to_string());
+        meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
+        checkpoint::save(
+            path,
+            &self.student,
+            &optimizer_tensors(&self.student, opt),
+            &meta,
+        )
+    }
+
+    /// Restores the student and the AdamW state a [`Dagger::save_checkpoint`] wrote; returns
+    /// its metadata. On error nothing is changed.
+    pub fn restore_checkpoint(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
+        restore(path, "student", &mut self.student, &mut self.optimizer)
+    }
+}
+
 /// BC + DAgger as an [`Algorithm`]: iteration 0 is behaviour cloning, every later one a
 /// DAgger iteration. A checkpoint holds the student and its optimiser; the aggregated
 /// buffer is not stored (it would be gigabytes), so after a resume it refills from the
@@ -802,12 +868,7 @@ impl<Env: DistillEnv, T: Teacher> Algorithm for DaggerTrainer<Env, T> {
     }
 
     fn iterate(&mut self, iteration: usize, seed: u64, _par: Par) -> Result<Iteration> {
-        let cfg = self.dagger.config.clone();
-        let steps = if iteration == 0 {
-            cfg.bc_steps
-        } else {
-            cfg.steps_per_iteration
-        };
+        let steps = self.dagger.config.iteration_steps(iteration);
         let started = Instant::now();
         let got = self.dagger.collect_continuing(
             &mut self.env,
@@ -816,63 +877,20 @@ impl<Env: DistillEnv, T: Teacher> Algorithm for DaggerTrainer<Env, T> {
             iteration > 0,
         )?;
         let collect_s = started.elapsed().as_secs_f64();
-        let epochs = self.dagger.epochs(iteration);
         let started = Instant::now();
-        let mut loss = f64::NAN;
-        for e in 0..epochs {
-            loss = f64::from(self.dagger.train_epoch(seed ^ e as u64)?);
-        }
+        let loss = self.dagger.train_iteration(iteration, seed)?;
         let train_s = started.elapsed().as_secs_f64();
-        let buffer = self.dagger.buffer_steps();
         Ok(Iteration {
             steps: got.env_steps as u64,
-            figures: vec![
-                ("train_loss".into(), loss),
-                ("collection_mse".into(), f64::from(got.mse)),
-                ("collected_steps".into(), got.completed_steps as f64),
-                ("episodes".into(), got.episodes as f64),
-                (
-                    "terminated_share".into(),
-                    got.terminated as f64 / got.episodes.max(1) as f64,
-                ),
-                (
-                    "mean_episode_steps".into(),
-                    got.completed_steps as f64 / got.episodes.max(1) as f64,
-                ),
-                ("buffer_steps".into(), buffer as f64),
-                ("buffer_mb".into(), self.dagger.buffer_bytes() as f64 / 1e6),
-                ("epochs".into(), epochs as f64),
-                ("collect_s".into(), collect_s),
-                ("train_s".into(), train_s),
-                (
-                    "train_us_per_step".into(),
-                    1e6 * train_s / (epochs * buffer).max(1) as f64,
-                ),
-            ],
+            figures: dagger_figures(&self.dagger, iteration, &got, loss, collect_s, train_s),
         })
     }
 
-    fn save(&self, path: &Path, mut meta: BTreeMap<String, String>) -> Result<()> {
-        let opt = &self.dagger.optimizer;
-        meta.insert("kind".into(), "student".into());
-        meta.insert("config".into(), to_json(&self.dagger.student.config));
-        meta.insert("dagger".into(), to_json(&self.dagger.config));
-        meta.insert("adam_step".into(), opt.step.to_string());
-        meta.insert("learning_rate".into(), opt.config.learning_rate.to_string());
-        checkpoint::save(
-            path,
-            &self.dagger.student,
-            &optimizer_tensors(&self.dagger.student, opt),
-            &meta,
-        )
+    fn save(&self, path: &Path, meta: BTreeMap<String, String>) -> Result<()> {
+        self.dagger.save_checkpoint(path, meta)
     }
 
     fn resume(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
-        restore(
-            path,
-            "student",
-            &mut self.dagger.student,
-            &mut self.dagger.optimizer,
-        )
+        self.dagger.restore_checkpoint(path)
     }
 }

@@ -740,3 +740,156 @@ fn ppo_learns_to_follow_a_commanded_speed_next_to_a_large_alive_reward() {
     );
     assert!(after < 0.1, "tracking error {before:.3} -> {after:.3}");
 }
+
+#[test]
+fn the_dagger_halves_apart_are_the_runner_and_packed_episodes_come_back_whole() {
+    use locotouch_policy::{
+        Collection, DaggerCollector, DaggerTrainer, DistillEnv, EpisodeBatch, Runner,
+        dagger_figures,
+    };
+    let cfg = DaggerConfig {
+        bc_steps: 400,
+        dagger_iterations: 1,
+        steps_per_iteration: 200,
+        epochs_base: 2,
+        epochs_per_iteration: 1,
+        batch_steps: 200,
+        ..DaggerConfig::default()
+    };
+    let student = || Student::new(cue_student(Memory::Gru)).unwrap();
+    let env = || CueMemoryTask::new(10, 10, 17, 13, 3);
+    let mut runner = Runner::new(
+        DaggerTrainer {
+            dagger: Dagger::new(cfg.clone(), student(), Par::Seq).unwrap(),
+            env: env(),
+            teacher: CueOracle,
+        },
+        RunnerConfig {
+            progress: false,
+            seed: 5,
+            ..RunnerConfig::default()
+        },
+    );
+    runner.learn(2).unwrap();
+
+    // The same run in halves: a worker collects with the weights it is sent, the learner
+    // trains on the packed episodes.
+    let mut learner = Dagger::new(cfg.clone(), student(), Par::Seq).unwrap();
+    let mut worker_env = env();
+    let (p, t, a) = (
+        worker_env.proprio_dim(),
+        worker_env.tactile_dim(),
+        worker_env.action_dim(),
+    );
+    let mut collector = DaggerCollector::new(cfg.max_episode_steps, Par::Seq);
+    let mut worker_student = student();
+    for it in 0..2 {
+        worker_student
+            .set_flat_values(&learner.student.flat_values())
+            .unwrap();
+        let mut episodes = Vec::new();
+        let got = collector
+            .collect(
+                &mut worker_env,
+                &mut CueOracle,
+                &worker_student,
+                cfg.iteration_steps(it),
+                it > 0,
+                &mut episodes,
+            )
+            .unwrap();
+        let packed = EpisodeBatch::pack(&episodes, p, t, a).unwrap();
+        assert!(matches!(
+            packed.tactile,
+            locotouch_policy::PackedTactile::Bits(_)
+        ));
+        assert_eq!(packed.steps(), got.completed_steps);
+        let back = packed.unpack().unwrap();
+        assert_eq!(back, episodes);
+        learner.buffer.extend(back);
+        let loss = learner.train_iteration(it, iteration_seed(5, it)).unwrap();
+        let figures = dagger_figures(&learner, it, &Collection::merge(&[got]), loss, 0.0, 0.0);
+        let timed = ["collect_s", "train_s", "train_us_per_step"];
+        let ours: Vec<_> = figures
+            .iter()
+            .filter(|f| !timed.contains(&f.0.as_str()))
+            .collect();
+        let theirs: Vec<_> = runner.history[it]
+            .figures
+            .iter()
+            .filter(|f| !timed.contains(&f.0.as_str()))
+            .collect();
+        assert_eq!(ours, theirs, "iteration {it}");
+    }
+    assert_eq!(
+        learner.student.flat_values(),
+        runner.algorithm.dagger.student.flat_values()
+    );
+
+    // Collections merge as one: counts summed, the MSE weighted by the steps.
+    let merged = Collection::merge(&[
+        Collection {
+            completed_steps: 10,
+            episodes: 1,
+            terminated: 1,
+            env_steps: 30,
+            mse: 1.0,
+        },
+        Collection {
+            completed_steps: 20,
+            episodes: 2,
+            terminated: 0,
+            env_steps: 10,
+            mse: 3.0,
+        },
+    ]);
+    assert_eq!(
+        (merged.completed_steps, merged.episodes, merged.terminated),
+        (30, 3, 1)
+    );
+    assert_eq!((merged.env_steps, merged.mse), (40, 1.5));
+}
+
+#[test]
+fn packed_episodes_keep_dense_maps_and_refuse_wrong_sizes() {
+    use locotouch_policy::{Episode, EpisodeBatch, PackedTactile};
+    let episode = |len: usize, value: f32| {
+        let mut e = Episode::new(10);
+        for s in 0..len {
+            e.proprio.extend([s as f32, 1.0]);
+            e.labels.push(-(s as f32));
+            let mut frame = [0.0f32; 10];
+            frame[s % 10] = if s == 1 { value } else { 1.0 };
+            e.tactile.push(&frame).unwrap();
+            e.len += 1;
+        }
+        e
+    };
+    let (bits, dense) = (episode(3, 1.0), episode(4, 0.25));
+    assert!(matches!(
+        dense.tactile,
+        locotouch_policy::TactileFrames::Dense { .. }
+    ));
+    let all_bits = EpisodeBatch::pack(&[bits.clone(), bits.clone()], 2, 10, 1).unwrap();
+    assert_eq!(
+        all_bits.tactile,
+        PackedTactile::Bits(vec![1, 0, 2, 0, 4, 0, 1, 0, 2, 0, 4, 0])
+    );
+    let mixed = [bits.clone(), dense.clone(), bits.clone()];
+    let packed = EpisodeBatch::pack(&mixed, 2, 10, 1).unwrap();
+    assert!(matches!(&packed.tactile, PackedTactile::Dense(v) if v.len() == 100));
+    assert_eq!(packed.lengths, vec![3, 4, 3]);
+    // Each episode comes back stored as it was (the binary ones as bits).
+    assert_eq!(packed.unpack().unwrap(), mixed.to_vec());
+    // Wrong widths and truncated arrays are errors.
+    assert!(EpisodeBatch::pack(&mixed, 3, 10, 1).is_err());
+    assert!(EpisodeBatch::pack(&mixed, 2, 9, 1).is_err());
+    let mut short = packed.clone();
+    short.labels.pop();
+    assert!(short.unpack().is_err());
+    let mut short = all_bits.clone();
+    if let PackedTactile::Bits(b) = &mut short.tactile {
+        b.pop();
+    }
+    assert!(short.unpack().is_err());
+}

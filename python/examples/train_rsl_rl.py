@@ -97,8 +97,6 @@ def linears(module: torch.nn.Module) -> list[torch.nn.Linear]:
 def export(runner: OnPolicyRunner, recipe: dict, out: Path) -> None:
     """The trained networks as our actor-critic checkpoint (`actor.<2i>.weight` ... for the
     i-th linear layer, `log_std`)."""
-    from safetensors.numpy import save_file  # pip install safetensors
-
     alg = runner.alg
     tensors: dict[str, np.ndarray] = {}
     for prefix, net in (("actor", alg.actor), ("critic", alg.critic)):
@@ -113,15 +111,7 @@ def export(runner: OnPolicyRunner, recipe: dict, out: Path) -> None:
     name, p = std[0]
     value = p.detach().numpy().astype(np.float32)
     tensors["log_std"] = value if "log" in name.lower() else np.log(value)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "format": "locotouch-policy",
-        "kind": "actor_critic",
-        "config": json.dumps(recipe["policy"]),
-        "trained_with": "rsl_rl",
-    }
-    save_file(tensors, str(out / "ppo_last.safetensors"), metadata=meta)
-    (out / "config.json").write_text(json.dumps(recipe, indent=2))
+    locotouch.save_actor_critic(out, recipe, tensors, "rsl_rl")
 
 
 def main() -> None:

@@ -23,7 +23,7 @@ import gymnasium as _gym
 from . import _locotouch
 from ._config import default_config, presets, resolve_config
 from ._locotouch import ClosedError, ConfigError
-from .policy import Policy, evaluate, load_policy, shipped_policy
+from .policy import Policy, evaluate, load_policy, save_actor_critic, shipped_policy
 from .single import TransportEnv
 from .tools import GaitReward, diagnose, f_sym, read_recording, tactile_map, write_recording
 from .vector import VectorEnv
@@ -40,6 +40,7 @@ __all__ = [
     "Policy",
     "RAPIER_BUILD",
     "TransportEnv",
+    "save_actor_critic",
     "VectorEnv",
     "default_config",
     "diagnose",

@@ -127,3 +127,30 @@ def evaluate(policy: Policy, **protocol: Any) -> dict[str, Any]:
     """`policy.evaluate(**protocol)`: the paper's success table in one call."""
     return policy.evaluate(**protocol)
 
+
+
+def save_actor_critic(
+    out_dir: str | os.PathLike[str],
+    recipe: dict[str, Any],
+    tensors: dict[str, np.ndarray],
+    trained_with: str,
+) -> Path:
+    """Writes networks trained by another learner as one of our model directories
+    (`config.json` = `recipe`, `ppo_last.safetensors`), which `load_policy` reads: `tensors`
+    are the actor's and the critic's linear layers in order, `actor.<2i>.weight` `[out, in]`
+    and `actor.<2i>.bias` (`critic.*` alike), and `log_std` `[actions]`; their shapes must be
+    `recipe["policy"]`'s (checked when the directory is loaded). Needs `safetensors`."""
+    from safetensors.numpy import save_file  # pip install safetensors
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {
+        "format": "locotouch-policy",
+        "kind": "actor_critic",
+        "config": json.dumps(recipe["policy"]),
+        "trained_with": trained_with,
+    }
+    arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in tensors.items()}
+    save_file(arrays, str(out / "ppo_last.safetensors"), metadata=meta)
+    (out / "config.json").write_text(json.dumps(recipe, indent=2))
+    return out

@@ -3,14 +3,15 @@
 //! The Python package (`python/locotouch`) wraps these classes and functions in Gymnasium's
 //! interfaces; this module holds what runs in Rust: the batched environment stepped with the
 //! GIL released into NumPy arrays it owns, the shipped and trained policies, the tactile model,
-//! the gait reward, the recording format and the discrepancy diagnosis, and our PPO's worker and
-//! learner halves for a distributed run.
+//! the gait reward, the recording format and the discrepancy diagnosis, and the worker and learner halves of
+//! our PPO and of the student's DAgger for a distributed run.
 //!
 //! Every configuration crosses the boundary as JSON (a Python dict is `json.dumps`ed by the
 //! package) and is read by the same serde structs as the Rust crates, so an unknown field or a
 //! wrong type is refused with its path (`observation.history: invalid type ...`).
 
 mod config;
+mod distill;
 mod env;
 mod errors;
 mod policy;
@@ -50,5 +51,9 @@ fn _locotouch(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train::worker_seed, m)?)?;
     m.add_function(wrap_pyfunction!(train::write_training_logs, m)?)?;
     m.add_function(wrap_pyfunction!(train::read_training_logs, m)?)?;
+    m.add_class::<distill::NativeDaggerWorker>()?;
+    m.add_class::<distill::NativeDaggerLearner>()?;
+    m.add_function(wrap_pyfunction!(distill::distill_recipe_json, m)?)?;
+    m.add_function(wrap_pyfunction!(distill::load_teacher, m)?)?;
     Ok(())
 }

@@ -28,7 +28,7 @@ use crate::pool::{install, thread_pool};
 
 /// A thread pool of `threads` threads (`None`: rayon's global pool), and the matrix products'
 /// parallelism on it.
-fn pool_of(threads: Option<usize>) -> PyResult<(Option<rayon::ThreadPool>, Threads)> {
+pub(crate) fn pool_of(threads: Option<usize>) -> PyResult<(Option<rayon::ThreadPool>, Threads)> {
     let pool = thread_pool(threads)?;
     Ok((pool, threads_of(threads.unwrap_or(1))))
 }
@@ -111,7 +111,11 @@ pub struct NativePpoWorker {
     threads: Threads,
 }
 
-fn array2<'py>(py: Python<'py>, v: &[f32], rows: usize) -> PyResult<Bound<'py, PyArray2<f32>>> {
+pub(crate) fn array2<'py>(
+    py: Python<'py>,
+    v: &[f32],
+    rows: usize,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let cols = v.len() / rows.max(1);
     PyArray1::from_slice(py, v)
         .reshape([rows, cols])
@@ -280,40 +284,43 @@ pub struct NativePpoLearner {
     threads: Threads,
 }
 
+/// Item `name` of `d`, part `k` of what the workers sent.
+pub(crate) fn item<'py>(
+    d: &Bound<'py, PyDict>,
+    k: usize,
+    name: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    d.get_item(name)?
+        .ok_or_else(|| PyValueError::new_err(format!("part {k}: no `{name}`")))
+}
+
+/// Item `name` of `d`, a NumPy array of `T` of any shape, copied out flat (C order).
+pub(crate) fn flat_vec<T: numpy::Element + Copy>(
+    d: &Bound<'_, PyDict>,
+    k: usize,
+    name: &str,
+    dtype: &str,
+) -> PyResult<Vec<T>> {
+    let any = item(d, k, name)?;
+    let a = any.cast::<numpy::PyArrayDyn<T>>().map_err(|_| {
+        PyValueError::new_err(format!("part {k}: `{name}` must be a {dtype} array"))
+    })?;
+    let ro = a
+        .try_readonly()
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(match ro.as_slice() {
+        Ok(s) => s.to_vec(),
+        Err(_) => ro.as_array().iter().copied().collect(),
+    })
+}
+
 /// A rollout part from the dict a worker's `collect` returned.
 fn rollout_of(d: &Bound<'_, PyDict>, k: usize) -> PyResult<Rollout> {
-    let get = |name: &str| -> PyResult<Bound<'_, PyAny>> {
-        d.get_item(name)?
-            .ok_or_else(|| PyValueError::new_err(format!("rollout part {k}: no `{name}`")))
-    };
-    let floats = |name: &str| -> PyResult<Vec<f32>> {
-        let any = get(name)?;
-        let a = any.cast::<numpy::PyArrayDyn<f32>>().map_err(|_| {
-            PyValueError::new_err(format!(
-                "rollout part {k}: `{name}` must be a float32 array"
-            ))
-        })?;
-        let ro = a
-            .try_readonly()
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(match ro.as_slice() {
-            Ok(s) => s.to_vec(),
-            Err(_) => ro.as_array().iter().copied().collect(),
-        })
-    };
-    let bools = |name: &str| -> PyResult<Vec<bool>> {
-        let any = get(name)?;
-        let a = any.cast::<numpy::PyArray1<bool>>().map_err(|_| {
-            PyValueError::new_err(format!("rollout part {k}: `{name}` must be a bool array"))
-        })?;
-        let ro = a
-            .try_readonly()
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        Ok(ro.as_array().iter().copied().collect())
-    };
+    let floats = |name: &str| flat_vec::<f32>(d, k, name, "float32");
+    let bools = |name: &str| flat_vec::<bool>(d, k, name, "bool");
     Ok(Rollout {
-        steps: get("steps")?.extract()?,
-        envs: get("envs")?.extract()?,
+        steps: item(d, k, "steps")?.extract()?,
+        envs: item(d, k, "envs")?.extract()?,
         obs: floats("obs")?,
         critic_obs: floats("critic_obs")?,
         actions: floats("actions")?,

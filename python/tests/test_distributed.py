@@ -1,8 +1,10 @@
-"""Our PPO on Ray: a local two-node cluster on 127.0.0.1 (see conftest.ray_cluster)."""
+"""Our PPO and the student's DAgger on Ray: a local two-node cluster on 127.0.0.1 (see
+conftest.ray_cluster)."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -15,9 +17,14 @@ pytest.importorskip("ray")
 
 import locotouch  # noqa: E402
 from locotouch import _locotouch as native  # noqa: E402
-from locotouch.distributed import DistributedPpo, ppo_recipe  # noqa: E402
+from locotouch.distributed import (  # noqa: E402
+    DistributedDagger,
+    DistributedPpo,
+    distill_recipe,
+    ppo_recipe,
+)
 
-from conftest import rust_example  # noqa: E402
+from conftest import ROOT, rust_example  # noqa: E402
 
 ENVS, STEPS = 4, 8
 
@@ -151,3 +158,117 @@ def test_a_run_resumes_from_its_checkpoint(ray_cluster, tmp_path):
     policy = locotouch.load_policy(out)
     obs = np.zeros((2, small_recipe()["policy"]["obs_dim"]), np.float32)
     assert policy.act(obs).shape == (2, 12)
+
+
+# The student's DAgger: 4 worlds a worker (10 s episodes: the first complete at 2,000 steps).
+TEACHER = ROOT / "models" / "teacher_warm"
+TIMED = {"collect_s", "train_s", "train_us_per_step"}
+
+
+def small_distill(seed: int = 3, iterations: int = 1) -> dict:
+    return distill_recipe(
+        TEACHER,
+        seed=seed,
+        distill_env={"envs": 4},
+        dagger={
+            "bc_steps": 400,
+            "dagger_iterations": iterations,
+            "steps_per_iteration": 200,
+            "bc_epochs": 1,
+            "epochs_base": 1,
+            "epochs_per_iteration": 0,
+        },
+    )
+
+
+def untimed(figures) -> dict:
+    return {k: v for k, v in figures if k not in TIMED and not k.startswith("time/")}
+
+
+def test_distillation_recipes_are_checked_by_the_rust_structs(tmp_path):
+    recipe = small_distill()
+    assert recipe["teacher"] == str(TEACHER) and recipe["distill_env"]["envs"] == 4
+    assert recipe["dagger"]["seed"] == 3 and recipe["student"]["seed"] == 3
+    with pytest.raises(locotouch.ConfigError, match="dagger"):
+        distill_recipe(TEACHER, dagger={"bc_step": 400})
+    with pytest.raises(OSError):
+        distill_recipe(tmp_path / "no-teacher")
+
+
+def test_one_dagger_worker_is_examples_distill_bit_for_bit(ray_cluster, tmp_path):
+    rust = tmp_path / "rust"
+    subprocess.run(
+        [str(rust_example("distill")), "--teacher", str(TEACHER), "--out", str(rust),
+         "--envs", "4", "--bc-steps", "400", "--dagger-iterations", "1",
+         "--steps-per-iteration", "200", "--bc-epochs", "1", "--epochs-base", "1",
+         "--seed", "3", "--threads", "1"],
+        check=True,
+        capture_output=True,
+    )
+    recipe = json.loads((rust / "config.json").read_text())
+    assert recipe == small_distill()
+    run = DistributedDagger(recipe, tmp_path / "ray", num_workers=1)
+    logs = run.train()
+    run.close()
+    assert run.done and [l["iteration"] for l in logs] == [0, 1]
+    reference = native.NativeDaggerLearner(json.dumps(recipe))
+    reference.restore(str(rust / "dagger_last.safetensors"))
+    assert np.array_equal(run.learner.weights(), reference.weights())
+    rust_logs = native.read_training_logs(str(rust / "training.csv"))
+    assert [l["total_steps"] for l in logs] == [l["total_steps"] for l in rust_logs]
+    for ours, theirs in zip(logs, rust_logs):
+        a, b = untimed(ours["figures"]), untimed(theirs["figures"])
+        assert b and all(a[k] == v for k, v in b.items()), (a, b)
+    # The run directory is a model directory: the student acts from it.
+    policy = locotouch.load_policy(tmp_path / "ray")
+    assert policy.kind == "student"
+
+
+def test_a_killed_dagger_worker_is_replaced_and_its_episodes_in_flight_are_dropped_once(
+    ray_cluster, tmp_path
+):
+    run = DistributedDagger(small_distill(iterations=2), tmp_path / "run", num_workers=2)
+    before = run.worker_pids()
+
+    def kill_worker_0(iteration, workers):
+        if iteration == 1:
+            time.sleep(0.5)  # its collection under way
+            os.kill(before[0], signal.SIGKILL)
+
+    logs = run.train(on_collect=kill_worker_0)
+    after = run.worker_pids()
+    run.close()
+    assert after[0] != before[0] and after[1] == before[1]
+    assert [l["iteration"] for l in logs] == [0, 1, 2]
+    figures = [dict(l["figures"]) for l in logs]
+    # Each worker's share met in every iteration; every completed episode in the buffer once.
+    assert all(f["collected_steps"] >= 2 * math.ceil(400 / 2) for f in figures[:1])
+    assert all(f["collected_steps"] >= 2 * 100 for f in figures[1:])
+    assert run.learner.buffer_steps == sum(int(f["collected_steps"]) for f in figures)
+    assert figures[-1]["buffer_steps"] == run.learner.buffer_steps
+    # Steps counted as the workers that returned took them (the killed call's are not).
+    steps = [logs[0]["total_steps"]] + [
+        b["total_steps"] - a["total_steps"] for a, b in zip(logs, logs[1:])
+    ]
+    assert all(s % 4 == 0 and s > 0 for s in steps)
+    assert run.total_steps == logs[-1]["total_steps"]
+
+
+def test_a_dagger_run_resumes_from_its_checkpoint(ray_cluster, tmp_path):
+    out = tmp_path / "run"
+    run = DistributedDagger(small_distill(iterations=2), out, num_workers=2)
+    run.train(iterations=2)
+    weights, steps = run.learner.weights(), run.total_steps
+    run.close()
+    with pytest.raises(FileExistsError):
+        DistributedDagger(small_distill(iterations=2), out, num_workers=2)
+    resumed = DistributedDagger.resume(out, num_workers=2)
+    assert (resumed.iteration, resumed.total_steps) == (2, steps)
+    assert np.array_equal(resumed.learner.weights(), weights)
+    logs = resumed.train()
+    resumed.close()
+    assert [l["iteration"] for l in logs] == [2] and resumed.done
+    # The buffer refilled from the resumed student's rollouts alone.
+    assert resumed.learner.buffer_steps == dict(logs[0]["figures"])["collected_steps"]
+    assert len(native.read_training_logs(str(out / "training.csv"))) == 3
+    assert (out / "student.safetensors").is_file() and (out / "training.png").is_file()

@@ -46,6 +46,29 @@ def test_the_shipped_student_reads_the_skin(tmp_path):
         student.act(obs["actor"])
 
 
+def test_networks_trained_elsewhere_are_saved_as_a_model_directory(teacher, tmp_path):
+    import json
+
+    safetensors = pytest.importorskip("safetensors.numpy")
+    src = teacher.dir
+    recipe = json.loads((src / "config.json").read_text())
+    tensors = {
+        k: v
+        for k, v in safetensors.load_file(str(src / "ppo_last.safetensors")).items()
+        if k.startswith(("actor.", "critic.")) or k == "log_std"
+    }
+    out = locotouch.save_actor_critic(tmp_path / "copy", recipe, tensors, "a test")
+    copy = locotouch.load_policy(out)
+    obs = np.random.default_rng(0).standard_normal((5, recipe["policy"]["obs_dim"]))
+    obs = obs.astype(np.float32)
+    assert np.array_equal(copy.act(obs), teacher.act(obs))
+    # A tensor of the wrong shape is refused when the directory is loaded.
+    tensors["actor.0.weight"] = tensors["actor.0.weight"][:, :-1]
+    bad = locotouch.save_actor_critic(tmp_path / "bad", recipe, tensors, "a test")
+    with pytest.raises((OSError, ValueError, RuntimeError)):
+        locotouch.load_policy(bad)
+
+
 def test_a_model_directory_that_is_not_one_raises(tmp_path):
     with pytest.raises(OSError, match="config.json"):
         locotouch.load_policy(tmp_path)
