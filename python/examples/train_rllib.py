@@ -149,6 +149,29 @@ def export(algo: Any, recipe: dict, out: Path) -> None:
     locotouch.save_actor_critic(out, exported, tensors, "rllib")
 
 
+def check_export(algo: Any, policy: locotouch.Policy, recipe: dict) -> None:
+    """The exported policy's actions are RLlib's module's mean actions (to float32 rounding)."""
+    import torch
+
+    obs = np.random.default_rng(0).standard_normal((16, recipe["policy"]["obs_dim"]))
+    obs = obs.astype(np.float32)
+    actions = recipe["policy"]["actions"]
+
+    def rllib_means(learner: Any) -> np.ndarray:
+        module = learner.module["default_policy"]
+        with torch.no_grad():
+            out = module.forward_inference({"obs": torch.from_numpy(obs)})
+        return out["action_dist_inputs"][:, :actions].numpy()
+
+    results = algo.learner_group.foreach_learner(rllib_means)
+    theirs = results[0] if isinstance(results, list) else next(iter(results)).get()
+    ours = policy.act(obs)
+    error = float(np.max(np.abs(ours - theirs)))
+    if error > 1e-4:
+        raise RuntimeError(f"the exported policy differs from RLlib's by {error:.3g}")
+    print(f"export checked: our policy = RLlib's mean action (max difference {error:.2g})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--task", default="teacher")
@@ -198,11 +221,12 @@ def main() -> None:
             print(json.dumps(curve[-1]), flush=True)
     ours = args.out / "ours"
     export(algo, recipe, ours)
+    policy = locotouch.load_policy(ours)
+    check_export(algo, policy, recipe)
     algo.stop()
     ray.shutdown()
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "curve.json").write_text(json.dumps(curve, indent=1))
-    policy = locotouch.load_policy(ours)
     table = policy.evaluate(
         trajectories=args.eval_trajectories, worlds=min(1000, args.eval_trajectories)
     )
