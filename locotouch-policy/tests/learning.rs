@@ -536,20 +536,25 @@ fn a_ppo_update_of_large_mini_batches_is_bit_identical_whatever_the_thread_count
     }
 }
 
+/// Behaviour cloning on 400 steps, one DAgger iteration of 200, a few passes: a run in seconds.
+fn small_dagger() -> DaggerConfig {
+    DaggerConfig {
+        bc_steps: 400,
+        dagger_iterations: 1,
+        steps_per_iteration: 200,
+        epochs_base: 2,
+        epochs_per_iteration: 1,
+        batch_steps: 200,
+        ..DaggerConfig::default()
+    }
+}
+
 #[test]
 fn the_same_runner_drives_dagger_logs_it_and_resumes_it() {
     use locotouch_policy::{DaggerTrainer, Runner};
     let dir = std::env::temp_dir().join(format!("locotouch-dagger-{}", std::process::id()));
     let make = || {
-        let cfg = DaggerConfig {
-            bc_steps: 400,
-            dagger_iterations: 1,
-            steps_per_iteration: 200,
-            epochs_base: 2,
-            epochs_per_iteration: 1,
-            batch_steps: 200,
-            ..DaggerConfig::default()
-        };
+        let cfg = small_dagger();
         let dagger = Dagger::new(
             cfg,
             Student::new(cue_student(Memory::Gru)).unwrap(),
@@ -747,15 +752,7 @@ fn the_dagger_halves_apart_are_the_runner_and_packed_episodes_come_back_whole() 
         Collection, DaggerCollector, DaggerTrainer, DistillEnv, EpisodeBatch, Runner,
         dagger_figures,
     };
-    let cfg = DaggerConfig {
-        bc_steps: 400,
-        dagger_iterations: 1,
-        steps_per_iteration: 200,
-        epochs_base: 2,
-        epochs_per_iteration: 1,
-        batch_steps: 200,
-        ..DaggerConfig::default()
-    };
+    let cfg = small_dagger();
     let student = || Student::new(cue_student(Memory::Gru)).unwrap();
     let env = || CueMemoryTask::new(10, 10, 17, 13, 3);
     let mut runner = Runner::new(

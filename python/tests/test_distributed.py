@@ -48,6 +48,19 @@ def same_figures(a: dict, b: dict) -> bool:
     )
 
 
+def assert_same_run(logs: list, weights, reference, rust_dir, checkpoint: str, keep) -> None:
+    """`logs` and `weights` are the Rust run's in `rust_dir`: its checkpoint's weights (read by
+    `reference`, a learner) and every figure of its CSV that `keep` keeps, to the bit (the CSV
+    leaves NaN cells out)."""
+    reference.restore(str(rust_dir / checkpoint))
+    assert np.array_equal(weights, reference.weights())
+    rust_logs = native.read_training_logs(str(rust_dir / "training.csv"))
+    assert [l["total_steps"] for l in logs] == [l["total_steps"] for l in rust_logs]
+    for ours, theirs in zip(logs, rust_logs):
+        a, b = keep(ours["figures"]), keep(theirs["figures"])
+        assert b and all(a[k] == v for k, v in b.items()), (a, b)
+
+
 def test_the_cluster_lives_on_the_loopback_interface(ray_cluster):
     import ray
 
@@ -79,14 +92,9 @@ def test_one_worker_is_the_in_process_trainer_bit_for_bit(ray_cluster, tmp_path)
     logs = run.train(3)
     run.close()
     reference = native.NativePpoLearner(json.dumps(recipe))
-    reference.restore(str(rust / "ppo_last.safetensors"))
-    assert np.array_equal(run.learner.weights(), reference.weights())
-    rust_logs = native.read_training_logs(str(rust / "training.csv"))
-    assert [l["total_steps"] for l in logs] == [l["total_steps"] for l in rust_logs]
-    for ours, theirs in zip(logs, rust_logs):
-        a, b = deterministic(ours["figures"]), deterministic(theirs["figures"])
-        # The CSV leaves NaN cells out; every figure it has is ours, to the bit.
-        assert b and all(a[k] == v for k, v in b.items()), (a, b)
+    assert_same_run(
+        logs, run.learner.weights(), reference, rust, "ppo_last.safetensors", deterministic
+    )
 
 
 def test_a_fixed_seed_and_worker_count_give_the_same_run(ray_cluster, tmp_path):
@@ -212,13 +220,9 @@ def test_one_dagger_worker_is_examples_distill_bit_for_bit(ray_cluster, tmp_path
     run.close()
     assert run.done and [l["iteration"] for l in logs] == [0, 1]
     reference = native.NativeDaggerLearner(json.dumps(recipe))
-    reference.restore(str(rust / "dagger_last.safetensors"))
-    assert np.array_equal(run.learner.weights(), reference.weights())
-    rust_logs = native.read_training_logs(str(rust / "training.csv"))
-    assert [l["total_steps"] for l in logs] == [l["total_steps"] for l in rust_logs]
-    for ours, theirs in zip(logs, rust_logs):
-        a, b = untimed(ours["figures"]), untimed(theirs["figures"])
-        assert b and all(a[k] == v for k, v in b.items()), (a, b)
+    assert_same_run(
+        logs, run.learner.weights(), reference, rust, "dagger_last.safetensors", untimed
+    )
     # The run directory is a model directory: the student acts from it.
     policy = locotouch.load_policy(tmp_path / "ray")
     assert policy.kind == "student"
