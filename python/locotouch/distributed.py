@@ -210,9 +210,43 @@ def _actor(body: type, threads_per_worker: int, actor_options: dict[str, Any] | 
 
 
 class _RayRun:
-    """What both distributed trainers share: their Ray workers."""
+    """What both distributed trainers share: their run directory, their checkpoint's
+    counters and log, their Ray workers."""
 
     workers: list[Any]
+    learner: Any
+    recipe: dict[str, Any]
+    out_dir: Path
+    iteration: int
+    total_steps: int
+    history: list[dict[str, Any]]
+
+    def _start_run_dir(self, last_checkpoint: str) -> None:
+        """A new run in `out_dir`: refused where a run's `last_checkpoint` is (resume it),
+        else the directory made and the recipe written as `config.json`."""
+        checkpoint = self.out_dir / last_checkpoint
+        if checkpoint.exists():
+            raise FileExistsError(
+                f"{checkpoint} exists: {type(self).__name__}.resume(...) continues it, or "
+                "choose another out_dir"
+            )
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / "config.json").write_text(json.dumps(self.recipe, indent=2))
+
+    def _restore_checkpoint(self, path: Path, algorithm: str) -> dict[str, str]:
+        """The learner from the checkpoint `path` of an `algorithm` run, the iteration and step
+        count from its metadata, the log from the run's `training.csv` up to that iteration;
+        returns the metadata."""
+        meta = self.learner.restore(str(path))
+        if meta.get("algorithm") != algorithm:
+            name = {"ppo": "PPO", "dagger": "DAgger"}.get(algorithm, algorithm)
+            raise ValueError(f"{path}: not a {name} run's checkpoint")
+        self.iteration = int(meta["iteration"])
+        self.total_steps = int(meta["total_steps"])
+        csv = self.out_dir / "training.csv"
+        if csv.exists():
+            self.history = list(_native.read_training_logs(str(csv)))[: self.iteration]
+        return dict(meta)
 
     def worker_pids(self) -> list[int]:
         """The workers' process ids (a replaced worker has a new one)."""
@@ -279,14 +313,7 @@ class DistributedPpo(_RayRun):
         if _resume_from is not None:
             self._restore(_resume_from)
         else:
-            checkpoint = self.out_dir / "ppo_last.safetensors"
-            if checkpoint.exists():
-                raise FileExistsError(
-                    f"{checkpoint} exists: DistributedPpo.resume(...) continues it, or choose "
-                    "another out_dir"
-                )
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            (self.out_dir / "config.json").write_text(json.dumps(self.recipe, indent=2))
+            self._start_run_dir("ppo_last.safetensors")
         actor = _actor(PpoWorker, threads_per_worker, actor_options)
         self.workers = [
             actor.remote(self._recipe_json, k, self.envs_per_worker, threads_per_worker)
@@ -307,11 +334,7 @@ class DistributedPpo(_RayRun):
         return cls(recipe, out, _resume_from=path, **kwargs)
 
     def _restore(self, path: Path) -> None:
-        meta = self.learner.restore(str(path))
-        if meta.get("algorithm") != "ppo":
-            raise ValueError(f"{path}: not a PPO run's checkpoint")
-        self.iteration = int(meta["iteration"])
-        self.total_steps = int(meta["total_steps"])
+        meta = self._restore_checkpoint(path, "ppo")
         states = json.loads(meta["env_states"]) if "env_states" in meta else []
         if not states and "env_state" in meta:
             states = [meta["env_state"]]
@@ -320,9 +343,6 @@ class DistributedPpo(_RayRun):
             states[k] if k < len(states) else (states[0] if states else None)
             for k in range(self.num_workers)
         ]
-        csv = self.out_dir / "training.csv"
-        if csv.exists():
-            self.history = list(_native.read_training_logs(str(csv)))[: self.iteration]
 
     def train(
         self,
@@ -450,16 +470,9 @@ class DistributedDagger(_RayRun):
         self.history: list[dict[str, Any]] = []
         self._resumed = _resume_from is not None
         if _resume_from is not None:
-            self._restore(_resume_from)
+            self._restore_checkpoint(_resume_from, "dagger")
         else:
-            checkpoint = self.out_dir / "dagger_last.safetensors"
-            if checkpoint.exists():
-                raise FileExistsError(
-                    f"{checkpoint} exists: DistributedDagger.resume(...) continues it, or "
-                    "choose another out_dir"
-                )
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            (self.out_dir / "config.json").write_text(json.dumps(self.recipe, indent=2))
+            self._start_run_dir("dagger_last.safetensors")
         teacher_config, teacher_weights = _native.load_teacher(str(self.recipe["teacher"]))
         # Held for the run: Ray re-runs a replaced worker's constructor with it.
         self._teacher = ray.put(teacher_weights)
@@ -486,16 +499,6 @@ class DistributedDagger(_RayRun):
         out = Path(out_dir)
         recipe = (out / "config.json").read_text()
         return cls(recipe, out, _resume_from=out / "dagger_last.safetensors", **kwargs)
-
-    def _restore(self, path: Path) -> None:
-        meta = self.learner.restore(str(path))
-        if meta.get("algorithm") != "dagger":
-            raise ValueError(f"{path}: not a DAgger run's checkpoint")
-        self.iteration = int(meta["iteration"])
-        self.total_steps = int(meta["total_steps"])
-        csv = self.out_dir / "training.csv"
-        if csv.exists():
-            self.history = list(_native.read_training_logs(str(csv)))[: self.iteration]
 
     @property
     def done(self) -> bool:

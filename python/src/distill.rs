@@ -9,6 +9,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use locotouch_env::EnvConfig;
 use locotouch_env::distill::{DistillBatch, DistillEnvConfig, DistillRecipe};
 use locotouch_env::training::{TrainRecipe, load_actor_critic};
 use locotouch_policy::{
@@ -82,12 +83,16 @@ pub struct NativeDaggerWorker {
     pool: Option<rayon::ThreadPool>,
 }
 
-impl NativeDaggerWorker {
-    fn build_env(&self, py: Python<'_>) -> PyResult<DistillBatch> {
-        let (env, config) = (self.recipe.env.clone(), self.batch_config.clone());
-        py.detach(|| install(&self.pool, || DistillBatch::new(env, &config)))
-            .map_err(env_err)
-    }
+/// The distillation worlds of `env` as `config` says, built on `pool` without the GIL.
+fn build_env(
+    py: Python<'_>,
+    pool: &Option<rayon::ThreadPool>,
+    env: &EnvConfig,
+    config: &DistillEnvConfig,
+) -> PyResult<DistillBatch> {
+    let env = env.clone();
+    py.detach(|| install(pool, || DistillBatch::new(env, config)))
+        .map_err(env_err)
 }
 
 #[pymethods]
@@ -123,10 +128,7 @@ impl NativeDaggerWorker {
             seed: locotouch_policy::worker_seed(recipe.distill_env.seed, worker),
             ..recipe.distill_env.clone()
         };
-        let (env_config, config) = (recipe.env.clone(), batch_config.clone());
-        let env = py
-            .detach(|| install(&pool, || DistillBatch::new(env_config, &config)))
-            .map_err(env_err)?;
+        let env = build_env(py, &pool, &recipe.env, &batch_config)?;
         if env.teacher_obs_dim() != teacher.config.obs_dim {
             return Err(ConfigError::new_err(format!(
                 "the teacher reads {} values; the distillation environment gives {}",
@@ -235,7 +237,7 @@ impl NativeDaggerWorker {
     /// episodes.
     fn reseed(&mut self, py: Python<'_>, seed: u64) -> PyResult<()> {
         self.batch_config.seed = seed;
-        self.env = self.build_env(py)?;
+        self.env = build_env(py, &self.pool, &self.recipe.env, &self.batch_config)?;
         self.collector.restart();
         Ok(())
     }
