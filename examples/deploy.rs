@@ -8,6 +8,9 @@
 //! # Record the run for the discrepancy workflow, with a trained student:
 //! cargo run --release --example deploy -- --robot sim --checkpoint student.safetensors \
 //!     --record run.jsonl
+//! # The same run as MCAP for Foxglove too, and served live on ws://127.0.0.1:8765:
+//! cargo run --release --example deploy -- --robot sim --checkpoint student.safetensors \
+//!     --record run.jsonl --record run.mcap --foxglove 8765
 //! # A real Go1 (low-level mode entered on the remote; the robot hung up for the first try):
 //! cargo run --release --example deploy -- --robot udp://192.168.123.10:8007 \
 //!     --checkpoint student.safetensors --tactile /dev/ttyUSB0 --operator remote
@@ -34,11 +37,12 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use locotouch_env::recording::RecordingReader;
+use locotouch_foxglove::{LiveConfig, LiveView, McapConfig, McapRecorder, read_mcap_recording};
 use locotouch_go1::{
     Button, Controller, CrcMode, DeployConfig, DeployParts, DeployReport, Deployment, Keyboard,
-    Latest, LinuxJoystick, LowState, Mode, OperatorInput, OperatorSource, ScriptedOperator,
-    SerialSensor, SimGo1, SimGo1Config, StudentController, TactileSource, UdpLink, UnitreeRemote,
-    load_controller, recorder,
+    Latest, LinuxJoystick, LowState, Mode, OperatorInput, OperatorSource, Recorder, RunSink,
+    RunSinks, ScriptedOperator, SerialSensor, SimGo1, SimGo1Config, StudentController,
+    TactileSource, UdpLink, UnitreeRemote, load_controller, recorder,
 };
 use locotouch_policy::{Student, StudentConfig};
 use locotouch_tactile::ObjectShape;
@@ -64,9 +68,15 @@ struct Args {
     /// one more second, so that the run ends cleanly with its report and recording).
     #[arg(long, default_value_t = 12.0)]
     seconds: f64,
-    /// Record every policy step here (recording format v1, JSON Lines).
+    /// Record every policy step here: `.mcap` as MCAP (Foxglove's panels and the recording
+    /// format's frames), anything else as the recording format v1 (JSON Lines). Repeat it to
+    /// write both.
     #[arg(long)]
-    record: Option<PathBuf>,
+    record: Vec<PathBuf>,
+    /// Serve the run live over the Foxglove WebSocket protocol on 127.0.0.1 at this port
+    /// (Foxglove: "Open connection", ws://127.0.0.1:PORT), thinned to 25 samples a second.
+    #[arg(long)]
+    foxglove: Option<u16>,
     /// Write the reports as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -291,7 +301,7 @@ impl OperatorSource for SteeredTransport {
 }
 
 fn run(args: Args) -> Result<(), BoxError> {
-    if args.figure.is_some() && args.record.is_none() {
+    if args.figure.is_some() && args.record.is_empty() {
         return Err("--figure draws from the recording: pass --record too".into());
     }
     let mut config: DeployConfig = match &args.config {
@@ -366,26 +376,48 @@ fn run(args: Args) -> Result<(), BoxError> {
     };
     let link = UdpLink::open(config.udp.clone())?;
     let rate_hz = 1.0 / config.policy.period_s;
-    let recorder = match &args.record {
-        Some(path) => {
-            let header = sim_robot
-                .as_ref()
-                .and_then(|r| r.recording_header(rate_hz))
-                .unwrap_or(locotouch_env::recording::RecordingHeader {
-                    sensor: "go1_back_17x13".into(),
-                    object: ObjectShape::Cylinder {
-                        radius_m: 0.05,
-                        length_m: 0.3,
-                    },
-                    mass_kg: 1.0,
-                    rate_hz,
-                });
+    let header = sim_robot
+        .as_ref()
+        .and_then(|r| r.recording_header(rate_hz))
+        .unwrap_or(locotouch_env::recording::RecordingHeader {
+            sensor: "go1_back_17x13".into(),
+            object: ObjectShape::Cylinder {
+                radius_m: 0.05,
+                length_m: 0.3,
+            },
+            mass_kg: 1.0,
+            rate_hz,
+        });
+    let mut sinks: Vec<Box<dyn RunSink>> = Vec::new();
+    for path in &args.record {
+        if is_mcap(path) {
+            sinks.push(Box::new(McapRecorder::create(
+                path,
+                &header,
+                &McapConfig::default(),
+            )?));
+        } else {
             let file = std::fs::File::create(path)
                 .map_err(|e| format!("creating {}: {e}", path.display()))?;
-            Some(recorder(Box::new(std::io::BufWriter::new(file)), &header)?)
+            sinks.push(recorder(Box::new(std::io::BufWriter::new(file)), &header)?);
         }
-        None => None,
-    };
+    }
+    if let Some(port) = args.foxglove {
+        let live = LiveView::start(
+            &header,
+            &LiveConfig {
+                port,
+                ..LiveConfig::default()
+            },
+        )?;
+        println!(
+            "live view: ws://127.0.0.1:{} (Foxglove: Open connection)",
+            live.port()
+        );
+        sinks.push(Box::new(live));
+    }
+    let recorder: Option<Recorder> =
+        (!sinks.is_empty()).then(|| Box::new(RunSinks(sinks)) as Recorder);
     // The remote's bytes come inside the states the low-level loop publishes.
     let state = Latest::new();
     let operator_name = args
@@ -401,6 +433,7 @@ fn run(args: Args) -> Result<(), BoxError> {
     let parts = DeployParts {
         recorder,
         mocap: sim_robot.as_ref().map(SimGo1::mocap),
+        base_mocap: sim_robot.as_ref().map(SimGo1::base_mocap),
         state: Some(state),
         ..DeployParts::new(controller, tactile, operator)
     };
@@ -492,16 +525,21 @@ fn run(args: Args) -> Result<(), BoxError> {
             r.steps, r.commands, r.states, r.overruns
         );
     }
-    if let Some(path) = &args.record {
+    for path in &args.record {
         println!(
             "recorded {} frames to {}",
             report.policy.recorded_frames,
             path.display()
         );
     }
-    if let (Some(figure), Some(record)) = (&args.figure, &args.record) {
-        let reader = RecordingReader::new(std::io::BufReader::new(std::fs::File::open(record)?))?;
-        let frames = reader.collect::<Result<Vec<_>, _>>()?;
+    if let (Some(figure), Some(record)) = (&args.figure, args.record.first()) {
+        let frames = if is_mcap(record) {
+            read_mcap_recording(record)?.1
+        } else {
+            let reader =
+                RecordingReader::new(std::io::BufReader::new(std::fs::File::open(record)?))?;
+            reader.collect::<Result<Vec<_>, _>>()?
+        };
         locotouch_examples::deploy_run(figure, &frames, &modes, elapsed)?;
         println!("figure: {}", figure.display());
     }
@@ -512,6 +550,8 @@ fn run(args: Args) -> Result<(), BoxError> {
                 "ticks": report.low_level.ticks,
                 "rate_hz": report.low_level.ticks as f64 / elapsed,
                 "mean_jitter_s": report.low_level.mean_jitter_s,
+                "p50_jitter_s": report.low_level.p50_jitter_s,
+                "p99_jitter_s": report.low_level.p99_jitter_s,
                 "max_jitter_s": report.low_level.max_jitter_s,
                 "overruns": report.low_level.overruns,
                 "max_state_latency_s": report.low_level.max_state_latency_s,
@@ -527,6 +567,11 @@ fn run(args: Args) -> Result<(), BoxError> {
         println!("report: {}", path.display());
     }
     Ok(())
+}
+
+fn is_mcap(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
 fn print_report(r: &DeployReport, elapsed: f64) {

@@ -17,16 +17,21 @@
 //! environment with the same observation width (the locomotion baseline on transport).
 //! `--gait` adds the gait of every trajectory (the symmetry study's figures: diagonal-pair
 //! swing durations, their consecutive ratios as a histogram, the stepping frequency).
+//! `--record-episode run.mcap` (or `.jsonl`) records one whole transport trajectory of the
+//! first world (from a reset to its end) with the simulator's base pose, for Foxglove or the
+//! discrepancy workflow.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Parser;
 use locotouch_env::distill::{DistillRecipe, StudentPolicy, TactileInput, load_student};
+use locotouch_env::recording::{RecordedFrame, RecordingHeader, RecordingWriter};
 use locotouch_env::training::{
     EvalConfig, EvalStep, EvalTask, MeanAction, TaskPreset, TrainRecipe, evaluate_observed,
     load_actor_critic,
 };
+use locotouch_foxglove::{McapConfig, McapRecorder, Sample};
 use locotouch_gait::{GaitRecorder, GaitStatistics};
 use locotouch_policy::Threads;
 
@@ -68,6 +73,10 @@ struct Args {
     /// consecutive ratios, the stepping frequency) into the JSON's `gait` section.
     #[arg(long)]
     gait: bool,
+    /// Record one whole transport trajectory of the first world here: MCAP for `.mcap` (with
+    /// the base's pose in the world), the recording format (JSON Lines) otherwise.
+    #[arg(long)]
+    record_episode: Option<PathBuf>,
 }
 
 fn main() -> Result<(), Error> {
@@ -83,6 +92,14 @@ fn main() -> Result<(), Error> {
     };
     let threads = Threads::Count(args.threads);
     let mut gait = GaitStudy::new(args.gait);
+    let mut episode = EpisodeCapture::default();
+    let capture = args.record_episode.is_some();
+    let mut observe = |s: &EvalStep<'_>| {
+        gait.observe(s);
+        if capture {
+            episode.observe(s);
+        }
+    };
     let t0 = Instant::now();
     let (kind, task_name, table) = match TrainRecipe::load(&args.model) {
         Ok(recipe) => {
@@ -96,7 +113,7 @@ fn main() -> Result<(), Error> {
                 net: &mut net,
                 threads,
             };
-            let table = evaluate_observed(&env, &mut policy, &eval, &mut |s| gait.observe(s))?;
+            let table = evaluate_observed(&env, &mut policy, &eval, &mut observe)?;
             (recipe.task.name().to_string(), task_name, table)
         }
         Err(ppo_err) => {
@@ -118,12 +135,14 @@ fn main() -> Result<(), Error> {
                 TactileInput::Zeros => "student_no_tactile",
             };
             let mut policy = StudentPolicy::new(student, recipe.distill_env.tactile, threads);
-            let table =
-                evaluate_observed(&recipe.env, &mut policy, &eval, &mut |s| gait.observe(s))?;
+            let table = evaluate_observed(&recipe.env, &mut policy, &eval, &mut observe)?;
             (name.to_string(), name.to_string(), table)
         }
     };
     let secs = t0.elapsed().as_secs_f64();
+    if let Some(path) = &args.record_episode {
+        episode.write(path)?;
+    }
     let b = &table.balance;
     let t = &table.transport;
     println!(
@@ -232,6 +251,83 @@ fn main() -> Result<(), Error> {
         println!("appended the row to {}", md.display());
     }
     Ok(())
+}
+
+/// One whole transport trajectory of world 0: from its first reset to its next end.
+#[derive(Default)]
+struct EpisodeCapture {
+    started: bool,
+    done: bool,
+    header: Option<RecordingHeader>,
+    frames: Vec<(RecordedFrame, [f64; 7])>,
+}
+
+impl EpisodeCapture {
+    fn observe(&mut self, step: &EvalStep<'_>) {
+        if self.done || step.task != EvalTask::Transport {
+            return;
+        }
+        let ended = step.out.terminated[0] || step.out.truncated[0];
+        if self.started && (ended || !step.counted[0]) {
+            self.done = true;
+            return;
+        }
+        if ended {
+            // World 0 was just reset: its trajectory starts now.
+            self.started = true;
+        }
+        if self.started
+            && let Some(env) = step.batch.envs().first()
+        {
+            let s = env.world().robot_state();
+            let (p, q) = (s.base_pos_w.map(f64::from), s.base_quat_wxyz.map(f64::from));
+            self.header = self.header.take().or_else(|| env.recording_header());
+            self.frames.push((
+                env.recorded_frame(),
+                [p[0], p[1], p[2], q[0], q[1], q[2], q[3]],
+            ));
+        }
+    }
+
+    fn write(&self, path: &std::path::Path) -> Result<(), Error> {
+        let header = self
+            .header
+            .clone()
+            .ok_or("--record-episode: no whole transport trajectory of world 0 was seen (more --trajectories)")?;
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+        {
+            let mut rec = McapRecorder::create(path, &header, &McapConfig::default())?;
+            for (frame, base) in &self.frames {
+                rec.write(&Sample {
+                    base_in_world: Some(*base),
+                    ..Sample::frame(frame)
+                });
+            }
+            rec.finish()?;
+        } else {
+            let file =
+                std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let mut w = RecordingWriter::new(std::io::BufWriter::new(file), &header)?;
+            for (frame, _) in &self.frames {
+                w.write(frame)?;
+            }
+            w.finish()?;
+        }
+        println!(
+            "recorded a transport trajectory of {} frames ({:.1} s{}) to {}",
+            self.frames.len(),
+            self.frames.last().map_or(0.0, |f| f.0.t_s),
+            if self.done {
+                ""
+            } else {
+                ", cut at the evaluation's end"
+            },
+            path.display()
+        );
+        Ok(())
+    }
 }
 
 /// The gait of every counted trajectory, per task.

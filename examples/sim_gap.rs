@@ -41,7 +41,7 @@ use locotouch_tactile::ObjectShape;
 #[derive(Parser, Debug)]
 #[command(about = "Diagnose the gap between simulated and measured tactile maps")]
 struct Args {
-    /// The measured recording (recording format v1, JSON Lines).
+    /// The measured recording (recording format v1: JSON Lines, or MCAP for a `.mcap` path).
     #[arg(long)]
     measured: Option<PathBuf>,
     /// Where to write the JSON report (figures go beside it).
@@ -87,7 +87,15 @@ struct Args {
     dynamics_reference: Option<PathBuf>,
 }
 
+/// A recording in either container: MCAP (`.mcap`, as `deploy` and `sim_go1` write it) or
+/// the JSON Lines form.
 fn read(path: &Path) -> Result<(RecordingHeader, Vec<RecordedFrame>), Box<dyn std::error::Error>> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    {
+        return Ok(locotouch_foxglove::read_mcap_recording(path)?);
+    }
     let reader = RecordingReader::new(BufReader::new(
         File::open(path).map_err(|e| format!("{}: {e}", path.display()))?,
     ))?;

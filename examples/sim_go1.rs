@@ -4,6 +4,9 @@
 //! cargo run --release -p locotouch-examples --bin sim_go1 -- --addr 127.0.0.1:8007
 //! cargo run --release -p locotouch-examples --bin sim_go1 -- --crc encrypted --no-object
 //! cargo run --release -p locotouch-examples --bin sim_go1 -- --record run.jsonl --duration-s 30
+//! # MCAP for Foxglove as well, and the scene live on ws://127.0.0.1:8765:
+//! cargo run --release -p locotouch-examples --bin sim_go1 -- --record run.jsonl \
+//!     --record run.mcap --foxglove 8765
 //! ```
 //!
 //! It listens where the robot's motion controller listens (default `127.0.0.1:8007`, the
@@ -24,8 +27,10 @@
 //! the system chose). Then a status line a second: the motor mode, base height, commands
 //! received, states sent, rejected datagrams by cause (length, header, CRC) and the last tick.
 //! On exit (`--duration-s`, Ctrl-C or SIGTERM) it prints `report: {json}` with the final counts
-//! and closes the recording (`--record`: the recording format of `locotouch_env::recording`,
-//! sampled at `--record-hz`).
+//! and closes the recordings (`--record`: the recording format of `locotouch_env::recording`,
+//! or MCAP for a `.mcap` path, both sampled at `--record-hz`; the MCAP adds the simulator's
+//! base pose, so the scene walks in Foxglove's 3D panel). `--foxglove PORT` serves the same
+//! channels live (thinned to 25 samples a second) on 127.0.0.1.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -38,6 +43,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use locotouch_env::Task;
 use locotouch_env::recording::RecordingWriter;
+use locotouch_foxglove::{LiveConfig, LiveView, McapConfig, McapRecorder, Sample};
 use locotouch_go1::{CrcMode, MODE_DAMPING, MODE_SERVO, SimGo1, SimGo1Config, SimReport};
 
 type Error = Box<dyn std::error::Error>;
@@ -60,9 +66,13 @@ struct Args {
     /// Raw foot-force counts per newton of vertical ground force.
     #[arg(long, default_value_t = 4.0)]
     foot_force_scale: f32,
-    /// Write the run in the recording format to this file (needs the object).
+    /// Write the run to this file (needs the object): MCAP for `.mcap`, the recording format
+    /// (JSON Lines) otherwise. Repeat it to write both.
     #[arg(long)]
-    record: Option<PathBuf>,
+    record: Vec<PathBuf>,
+    /// Serve the run live over the Foxglove WebSocket protocol on 127.0.0.1 at this port.
+    #[arg(long)]
+    foxglove: Option<u16>,
     /// Frames per second of the recording.
     #[arg(long, default_value_t = 50.0)]
     record_hz: f64,
@@ -100,19 +110,40 @@ fn main() -> Result<(), Error> {
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))?;
     }
     let sim = SimGo1::start_at(config, args.addr)?;
-    let mut recording = match &args.record {
-        None => None,
-        Some(path) => {
-            let header = sim.recording_header(args.record_hz).ok_or(
-                "--record needs the object on the back (the recording format describes it)",
-            )?;
-            let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-            Some((
-                RecordingWriter::new(BufWriter::new(file), &header)?,
-                sim.frames(),
-            ))
-        }
+    let header = || {
+        sim.recording_header(args.record_hz).ok_or(
+            "--record and --foxglove need the object on the back (the recording describes it)",
+        )
     };
+    let (mut jsonl, mut mcap) = (Vec::new(), Vec::new());
+    for path in &args.record {
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+        {
+            mcap.push(McapRecorder::create(
+                path,
+                &header()?,
+                &McapConfig::default(),
+            )?);
+        } else {
+            let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            jsonl.push(RecordingWriter::new(BufWriter::new(file), &header()?)?);
+        }
+    }
+    let mut live = match args.foxglove {
+        Some(port) => Some(LiveView::start(
+            &header()?,
+            &LiveConfig {
+                port,
+                ..LiveConfig::default()
+            },
+        )?),
+        None => None,
+    };
+    // Frames are published from the first call to `frames()` on: only when something takes them.
+    let sources =
+        (!args.record.is_empty() || live.is_some()).then(|| (sim.frames(), sim.base_mocap()));
     let mut out = std::io::stdout();
     writeln!(
         out,
@@ -125,6 +156,13 @@ fn main() -> Result<(), Error> {
             "a cylinder on the back"
         }
     )?;
+    if let Some(l) = &live {
+        writeln!(
+            out,
+            "live view: ws://127.0.0.1:{} (Foxglove: Open connection)",
+            l.port()
+        )?;
+    }
     out.flush()?;
     let start = Instant::now();
     let end = args
@@ -136,7 +174,7 @@ fn main() -> Result<(), Error> {
     let mut last_frame_seq = None;
     while !stop.load(Ordering::Relaxed) && end.is_none_or(|e| Instant::now() < e) {
         let now = Instant::now();
-        if let Some((writer, frames)) = recording.as_mut()
+        if let Some((frames, base)) = &sources
             && now >= next_frame
         {
             next_frame += frame_period;
@@ -144,7 +182,19 @@ fn main() -> Result<(), Error> {
                 && last_frame_seq != Some(seq)
             {
                 last_frame_seq = Some(seq);
-                writer.write(&frame)?;
+                for w in &mut jsonl {
+                    w.write(&frame)?;
+                }
+                let sample = Sample {
+                    base_in_world: base.read().map(|(p, _, _)| p),
+                    ..Sample::frame(&frame)
+                };
+                for m in &mut mcap {
+                    m.write(&sample);
+                }
+                if let Some(l) = live.as_mut() {
+                    l.offer(&sample);
+                }
                 frames_written += 1;
             }
         }
@@ -171,8 +221,19 @@ fn main() -> Result<(), Error> {
         std::thread::sleep(Duration::from_millis(2));
     }
     let report: SimReport = sim.stop()?;
-    if let Some((writer, _)) = recording {
-        writer.finish()?.flush()?;
+    for w in jsonl {
+        w.finish()?.flush()?;
+    }
+    for m in mcap {
+        m.finish()?;
+    }
+    if let Some(l) = live.take() {
+        let (sent, skipped) = l.counts();
+        writeln!(
+            out,
+            "live view: {sent} samples sent, {skipped} thinned or unwatched"
+        )?;
+        l.stop();
     }
     writeln!(
         out,
@@ -186,9 +247,15 @@ fn main() -> Result<(), Error> {
         report.rejected_header,
         report.rejected_crc,
         report.overruns,
-        match &args.record {
-            Some(p) => format!(", {frames_written} frames in {}", p.display()),
-            None => String::new(),
+        if args.record.is_empty() {
+            String::new()
+        } else {
+            let names: Vec<_> = args
+                .record
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect();
+            format!(", {frames_written} frames in {}", names.join(" and "))
         }
     )?;
     writeln!(out, "report: {}", serde_json::to_string(&report)?)?;

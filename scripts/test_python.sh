@@ -13,10 +13,13 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # Ray for the distributed trainers' tests (a local cluster on 127.0.0.1; usage statistics off),
-# safetensors for writing networks trained elsewhere as a model directory.
+# safetensors for writing networks trained elsewhere as a model directory; the independent
+# readers of our MCAP recordings and live view (mcap + mcap-protobuf-support, protobuf,
+# websockets for a client of the Foxglove protocol).
 python3 -m pip install --quiet --disable-pip-version-check "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" \
   "safetensors>=0.4" \
-  "ray>=2.40"
+  "ray>=2.40" \
+  "mcap>=1.2" "mcap-protobuf-support>=0.5" "protobuf>=5.29.6" "websockets>=13"
 export RAY_USAGE_STATS_ENABLED=0
 
 if [ "${PIP:-0}" = "1" ]; then

@@ -295,6 +295,46 @@ impl<R: BufRead> Iterator for RecordingReader<R> {
     }
 }
 
+/// The header as its line of the format (JSON, no newline): what [`RecordingWriter`] writes
+/// first, and what another container (an MCAP channel) carries to hold the same recording.
+pub fn header_line(header: &RecordingHeader) -> Result<String> {
+    let mut object =
+        serde_json::to_value(header.object).map_err(|e| err(1, "object", e.to_string()))?;
+    if let Value::Object(m) = &mut object {
+        m.insert("mass".into(), json!(header.mass_kg));
+    }
+    let h = json!({"format": FORMAT, "version": VERSION, "sensor": header.sensor, "object": object, "rate_hz": header.rate_hz});
+    Ok(h.to_string())
+}
+
+/// A frame as its line of the format (JSON, no newline; numbers in their shortest exact form,
+/// so reading the line gives the same `f64`s back).
+pub fn frame_line(f: &RecordedFrame) -> String {
+    let mut m = Map::new();
+    m.insert("t".into(), json!(f.t_s));
+    m.insert("object_in_base".into(), json!(f.object_in_base));
+    m.insert("taxels".into(), json!(f.taxels.to_bit_string()));
+    for (k, v) in [("q", f.q), ("dq", f.dq), ("q_target", f.q_target)] {
+        if let Some(v) = v {
+            m.insert(k.into(), json!(v));
+        }
+    }
+    for (k, v) in [
+        ("base_ang_vel", f.base_ang_vel),
+        ("gravity", f.gravity),
+        ("base_lin_vel", f.base_lin_vel),
+        ("cmd", f.cmd),
+    ] {
+        if let Some(v) = v {
+            m.insert(k.into(), json!(v));
+        }
+    }
+    if let Some(fc) = f.foot_contact {
+        m.insert("foot_contact".into(), json!(fc));
+    }
+    Value::Object(m).to_string()
+}
+
 /// Writes a recording: the header at construction, then one frame per call.
 pub struct RecordingWriter<W: Write> {
     out: W,
@@ -303,41 +343,13 @@ pub struct RecordingWriter<W: Write> {
 impl<W: Write> RecordingWriter<W> {
     /// Writes the header.
     pub fn new(mut out: W, header: &RecordingHeader) -> Result<Self> {
-        let mut object =
-            serde_json::to_value(header.object).map_err(|e| err(1, "object", e.to_string()))?;
-        if let Value::Object(m) = &mut object {
-            m.insert("mass".into(), json!(header.mass_kg));
-        }
-        let h = json!({"format": FORMAT, "version": VERSION, "sensor": header.sensor, "object": object, "rate_hz": header.rate_hz});
-        writeln!(out, "{h}")?;
+        writeln!(out, "{}", header_line(header)?)?;
         Ok(Self { out })
     }
 
     /// Writes one frame.
     pub fn write(&mut self, f: &RecordedFrame) -> Result<()> {
-        let mut m = Map::new();
-        m.insert("t".into(), json!(f.t_s));
-        m.insert("object_in_base".into(), json!(f.object_in_base));
-        m.insert("taxels".into(), json!(f.taxels.to_bit_string()));
-        for (k, v) in [("q", f.q), ("dq", f.dq), ("q_target", f.q_target)] {
-            if let Some(v) = v {
-                m.insert(k.into(), json!(v));
-            }
-        }
-        for (k, v) in [
-            ("base_ang_vel", f.base_ang_vel),
-            ("gravity", f.gravity),
-            ("base_lin_vel", f.base_lin_vel),
-            ("cmd", f.cmd),
-        ] {
-            if let Some(v) = v {
-                m.insert(k.into(), json!(v));
-            }
-        }
-        if let Some(fc) = f.foot_contact {
-            m.insert("foot_contact".into(), json!(fc));
-        }
-        writeln!(self.out, "{}", Value::Object(m))?;
+        writeln!(self.out, "{}", frame_line(f))?;
         Ok(())
     }
 
@@ -345,5 +357,60 @@ impl<W: Write> RecordingWriter<W> {
     pub fn finish(mut self) -> Result<W> {
         self.out.flush()?;
         Ok(self.out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_come_back_to_the_bit() {
+        // Values the default float parser of serde_json reads one ulp off.
+        let tricky = [
+            -195.78187973660954,
+            0.1 + 0.2,
+            1e-300,
+            5e-324,
+            123_456.789_012_345_68,
+        ];
+        let frame = RecordedFrame {
+            t_s: 0.1 + 0.2,
+            object_in_base: [
+                tricky[0], tricky[1], tricky[2], tricky[3], tricky[4], -0.0, 1.0,
+            ],
+            taxels: TaxelMap::zeros(17, 13),
+            q: Some(std::array::from_fn(|k| {
+                tricky[k % 5] * (k as f64 + 1.0).sqrt()
+            })),
+            dq: None,
+            q_target: None,
+            base_ang_vel: None,
+            gravity: None,
+            base_lin_vel: None,
+            foot_contact: None,
+            cmd: None,
+        };
+        let header = RecordingHeader {
+            sensor: "go1_back_17x13".into(),
+            object: ObjectShape::Sphere { radius_m: 0.05 },
+            mass_kg: 1.0,
+            rate_hz: 50.0,
+        };
+        let text = format!(
+            "{}\n{}\n",
+            header_line(&header).unwrap(),
+            frame_line(&frame)
+        );
+        let back: Vec<_> = RecordingReader::new(std::io::Cursor::new(text))
+            .unwrap()
+            .map(|f| f.unwrap())
+            .collect();
+        assert_eq!(back.len(), 1);
+        for (a, b) in back[0].object_in_base.iter().zip(frame.object_in_base) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+        assert_eq!(back[0].q, frame.q);
+        assert_eq!(back[0].t_s.to_bits(), frame.t_s.to_bits());
     }
 }

@@ -77,6 +77,9 @@ pub struct DeployParts<C, S, O> {
     pub recorder: Option<Recorder>,
     /// The object's pose from motion capture, for the recording.
     pub mocap: Option<Latest<[f64; 7]>>,
+    /// The base's pose in the world from motion capture (or a simulator's truth), for the
+    /// recorders and live views that draw the scene.
+    pub base_mocap: Option<Latest<[f64; 7]>>,
     /// The slot the low-level loop publishes each LowState into (share it with a
     /// [`crate::UnitreeRemote`], which reads the remote's bytes from it); a fresh one if `None`.
     pub state: Option<Latest<LowState>>,
@@ -91,6 +94,7 @@ impl<C, S, O> DeployParts<C, S, O> {
             operator,
             recorder: None,
             mocap: None,
+            base_mocap: None,
             state: None,
         }
     }
@@ -129,6 +133,7 @@ impl Deployment {
             operator,
             recorder,
             mocap,
+            base_mocap,
             state,
         } = parts;
         if controller.tactile_dim() > 0 && tactile.is_none() {
@@ -140,6 +145,7 @@ impl Deployment {
         let slots = LoopSlots {
             tactile: tactile.as_ref().map(|_| Latest::<TaxelMap>::new()),
             object_in_base: mocap,
+            base_in_world: base_mocap,
             state: state.unwrap_or_default(),
             ..LoopSlots::default()
         };

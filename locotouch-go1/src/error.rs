@@ -33,6 +33,14 @@ pub enum RuntimeError {
         #[source]
         source: std::io::Error,
     },
+    /// A recorder or a viewer ([`crate::RunSink`]) failed.
+    #[error("{sink}: {message}")]
+    Sink {
+        /// Which sink.
+        sink: String,
+        /// What went wrong.
+        message: String,
+    },
     /// A configuration value, a checkpoint or a network does not fit the deployment.
     #[error("{what}: {reason}")]
     Config {

@@ -103,9 +103,12 @@ pub use protocol::{
     MODE_SERVO, MotorCmd, MotorState, POS_STOP_F, ProtocolError, VEL_STOP_F, crc32_words,
     from_wire_order, position_loop_off, rotate_into_body, to_wire_order, velocity_loop_off,
 };
-pub use record::{FOOT_CONTACT_RAW, RunRecorder, StepRecord, recorded_frame};
+pub use record::{
+    FOOT_CONTACT_RAW, RunEvent, RunRecorder, RunSink, RunSinks, StepRecord, recorded_frame,
+};
 pub use runtime::{
-    Latest, LoopHandle, LoopReport, LoopSlots, Read, StateClock, Worker, spawn_low_level,
+    Latest, LoopHandle, LoopReport, LoopSlots, LoopTiming, Read, StateClock, Worker,
+    spawn_low_level,
 };
 pub use safety::{
     Button, Fault, LevelLieDown, LieDown, Mode, ObjectBalance, SafetyConfig, Supervisor, TickInput,

@@ -26,7 +26,7 @@ use locotouch_tactile::TaxelMap;
 
 use crate::error::RuntimeError;
 use crate::protocol::LowState;
-use crate::record::{RunRecorder, StepRecord};
+use crate::record::{RunEvent, RunRecorder, RunSink, StepRecord};
 use crate::runtime::{Jitter, Latest, LoopSlots, Read, wait_for};
 use crate::safety::Mode;
 
@@ -282,15 +282,17 @@ pub fn proprio_frame(
     }
 }
 
-/// A recording of the run in the recording format (the header names sensor, object and rate).
-pub type Recorder = RunRecorder<Box<dyn Write + Send>>;
+/// What records a run: any [`RunSink`] (the recording format's [`RunRecorder`], an MCAP file,
+/// several at once with [`crate::RunSinks`]).
+pub type Recorder = Box<dyn RunSink>;
 
-/// Starts a recorder writing to `out`.
+/// Starts a recorder writing the recording format to `out` (the header names sensor, object
+/// and rate).
 pub fn recorder(
     out: Box<dyn Write + Send>,
     header: &RecordingHeader,
 ) -> Result<Recorder, RuntimeError> {
-    Ok(RunRecorder::new(out, header)?)
+    Ok(Box::new(RunRecorder::new(out, header)?))
 }
 
 /// Starts the policy thread. `command` holds the operator's velocity command (vx m/s, vy m/s,
@@ -344,10 +346,21 @@ pub fn spawn_policy<C: Controller + 'static>(
             report.errors += 1;
             report.last_error = Some(e);
         };
+        let mut last_mode = None;
         while !flag.load(Ordering::Relaxed) {
             let at = wait_for(&mut next, period);
             jitter.tick(at, period);
-            let mode = slots.mode.read().map(|(v, _, _)| v.0);
+            let mode_now = slots.mode.read().map(|(v, _, _)| v);
+            if mode_now != last_mode {
+                last_mode = mode_now;
+                if let (Some(rec), Some((mode, fault))) = (recorder.as_mut(), mode_now)
+                    && let Err(e) =
+                        rec.event((at - start).as_secs_f64(), &RunEvent::Mode { mode, fault })
+                {
+                    fail(&mut report, format!("recording: {e}"));
+                }
+            }
+            let mode = mode_now.map(|v| v.0);
             let policy_mode = matches!(mode, Some(Mode::Policy | Mode::ZeroCommandPolicy));
             if !policy_mode {
                 in_policy = false;
@@ -432,6 +445,11 @@ pub fn spawn_policy<C: Controller + 'static>(
                     .as_ref()
                     .and_then(|m| m.read())
                     .map(|(pose, _, _)| pose);
+                let base_in_world = slots
+                    .base_in_world
+                    .as_ref()
+                    .and_then(|m| m.read())
+                    .map(|(pose, _, _)| pose);
                 let step = StepRecord {
                     t_s: (at - start).as_secs_f64(),
                     state: &state,
@@ -439,6 +457,10 @@ pub fn spawn_policy<C: Controller + 'static>(
                     taxels,
                     object_in_base,
                     cmd,
+                    mode: mode.unwrap_or(Mode::Policy),
+                    base_in_world,
+                    compute_s: compute,
+                    low_level: slots.timing.read().map(|(t, _, _)| t),
                 };
                 match rec.record(&step) {
                     Ok(()) => report.recorded_frames += 1,

@@ -1,5 +1,7 @@
-//! Recording a robot run in the recording format (v1) of `locotouch_env::recording`, so the
-//! discrepancy workflow can compare it with simulation.
+//! Recording a robot run: the policy thread hands every step to a [`RunSink`]. The recording
+//! format (v1) of `locotouch_env::recording` ([`RunRecorder`]) is the discrepancy workflow's
+//! input; other sinks (an MCAP file, a live view: the `locotouch-foxglove` crate) take the same
+//! steps and the supervisor's mode changes.
 
 use std::io::Write;
 
@@ -7,7 +9,10 @@ use locotouch_env::NUM_JOINTS;
 use locotouch_env::recording::{RecordedFrame, RecordingHeader, RecordingWriter};
 use locotouch_tactile::TaxelMap;
 
+use crate::error::RuntimeError;
 use crate::protocol::LowState;
+use crate::runtime::LoopTiming;
+use crate::safety::{Fault, Mode};
 
 /// What the robot side knows at one policy step besides its LowState.
 #[derive(Debug, Clone)]
@@ -26,6 +31,73 @@ pub struct StepRecord<'a> {
     pub object_in_base: Option<[f64; 7]>,
     /// The velocity command (vx m/s, vy m/s, wz rad/s).
     pub cmd: [f32; 3],
+    /// The supervisor's mode the step ran in (a policy mode).
+    pub mode: Mode,
+    /// The base's pose in the world `[x, y, z, qw, qx, qy, qz]` from motion capture (or the
+    /// simulator's truth), if there is one; a viewer estimates it otherwise.
+    pub base_in_world: Option<[f64; 7]>,
+    /// Time the step took from its tick to the action (observation + network), s.
+    pub compute_s: f64,
+    /// The 500 Hz loop's newest timing figures, if it has published any.
+    pub low_level: Option<LoopTiming>,
+}
+
+/// Something that happened between policy steps, seen by the policy thread (at its rate).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RunEvent {
+    /// The supervisor's mode changed, or it raised a fault (the newest one, if any).
+    Mode {
+        /// The mode now.
+        mode: Mode,
+        /// The fault the supervisor reports last, if any.
+        fault: Option<Fault>,
+    },
+}
+
+/// Where the policy thread sends each step and event of a run. Implementations must not wait
+/// for long (the thread has a 20 ms deadline): write to a buffer, or hand the data to a thread
+/// of their own. A sink's error is counted in the policy's report and the run goes on.
+pub trait RunSink: Send {
+    /// One policy step (in a policy mode).
+    fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError>;
+    /// An event at `t_s` since the run started, s (default: ignored).
+    fn event(&mut self, t_s: f64, event: &RunEvent) -> Result<(), RuntimeError> {
+        let _ = (t_s, event);
+        Ok(())
+    }
+    /// Flushes and closes the sink at the end of the run.
+    fn finish(self: Box<Self>) -> Result<(), RuntimeError>;
+}
+
+/// Several sinks fed the same steps (a JSON Lines recording, an MCAP file and a live view at
+/// once). Every sink gets every call; the first error is returned.
+#[derive(Default)]
+pub struct RunSinks(pub Vec<Box<dyn RunSink>>);
+
+impl RunSink for RunSinks {
+    fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
+        first_error(self.0.iter_mut().map(|s| s.record(step)))
+    }
+
+    fn event(&mut self, t_s: f64, event: &RunEvent) -> Result<(), RuntimeError> {
+        first_error(self.0.iter_mut().map(|s| s.event(t_s, event)))
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), RuntimeError> {
+        first_error(self.0.into_iter().map(RunSink::finish))
+    }
+}
+
+fn first_error(
+    results: impl Iterator<Item = Result<(), RuntimeError>>,
+) -> Result<(), RuntimeError> {
+    let mut first = Ok(());
+    for r in results {
+        if first.is_ok() {
+            first = r;
+        }
+    }
+    first
 }
 
 /// Raw foot-force reading above which a foot counts as in contact (the Go1's sensors read
@@ -88,6 +160,17 @@ impl<W: Write> RunRecorder<W> {
     }
 }
 
+impl<W: Write + Send> RunSink for RunRecorder<W> {
+    fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
+        Ok(RunRecorder::record(self, step)?)
+    }
+
+    fn finish(self: Box<Self>) -> Result<(), RuntimeError> {
+        RunRecorder::finish(*self)?;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -117,6 +200,10 @@ mod tests {
             taxels: &taxels,
             object_in_base: None,
             cmd: [0.3, 0.0, 0.0],
+            mode: Mode::Policy,
+            base_in_world: None,
+            compute_s: 0.001,
+            low_level: None,
         };
         let f = recorded_frame(&step);
         let q = f.q.unwrap();

@@ -135,6 +135,21 @@ pub struct LoopReport {
     pub final_mode: Option<Mode>,
 }
 
+/// The 500 Hz loop's timing after a tick, published for recorders and live views.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LoopTiming {
+    /// Ticks run so far.
+    pub ticks: u64,
+    /// The last tick's period (from the previous tick's start), s.
+    pub period_s: f64,
+    /// Largest deviation of a period from the target so far, s.
+    pub max_jitter_s: f64,
+    /// Ticks so far that started more than one period late.
+    pub overruns: u64,
+    /// Age of the newest LowState at this tick (arrival age plus its measured latency), s.
+    pub state_age_s: f64,
+}
+
 /// The slots the loop reads (actions, buttons, tactile frames) and writes (the newest state,
 /// the mode). Clone it to hand the same slots to the other threads.
 #[derive(Debug, Clone, Default)]
@@ -153,6 +168,11 @@ pub struct LoopSlots {
     /// The object's pose in the base frame `[x, y, z, qw, qx, qy, qz]` from motion capture,
     /// if there is one (only recorded; the student does not see it).
     pub object_in_base: Option<Latest<[f64; 7]>>,
+    /// The base's pose in the world `[x, y, z, qw, qx, qy, qz]` from motion capture (or a
+    /// simulator's truth), if there is one (only recorded and shown).
+    pub base_in_world: Option<Latest<[f64; 7]>>,
+    /// The loop's timing after each tick.
+    pub timing: Latest<LoopTiming>,
 }
 
 /// How late the robot's states arrive, from its `tick` (ms) and the local arrival time.
@@ -254,6 +274,8 @@ pub(crate) struct Jitter {
     pub sum_s: f64,
     pub max_s: f64,
     pub overruns: u64,
+    /// The last period measured, s.
+    pub last_period_s: f64,
     last: Option<Instant>,
     /// Deviations in 10 us bins (allocated once, before the loop starts).
     histogram: Vec<u32>,
@@ -271,7 +293,8 @@ impl Jitter {
     /// Records a tick that started at `at` for a loop of `period`.
     pub fn tick(&mut self, at: Instant, period: Duration) {
         if let Some(last) = self.last {
-            let dev = ((at - last).as_secs_f64() - period.as_secs_f64()).abs();
+            self.last_period_s = (at - last).as_secs_f64();
+            let dev = (self.last_period_s - period.as_secs_f64()).abs();
             let bin = ((dev / JITTER_BIN_S) as usize).min(JITTER_BINS - 1);
             if let Some(b) = self.histogram.get_mut(bin) {
                 *b += 1;
@@ -410,6 +433,7 @@ pub fn spawn_low_level(
                     Read::Busy => 0.0, // being written right now: fresh
                 });
             }
+            let state_age_s = input.state_age_s;
             let out = supervisor.tick(&input);
             if let Some(f) = out.fault {
                 report.faults.push((report.ticks, input.now_s, f));
@@ -422,6 +446,13 @@ pub fn spawn_low_level(
             let _ = link.send(&out.cmd);
             report.final_mode = Some(out.mode);
             report.ticks += 1;
+            slots.timing.publish(LoopTiming {
+                ticks: report.ticks,
+                period_s: jitter.last_period_s,
+                max_jitter_s: jitter.max_s,
+                overruns: jitter.overruns,
+                state_age_s,
+            });
         }
         report.mean_jitter_s = jitter.mean_s();
         report.max_jitter_s = jitter.max_s;

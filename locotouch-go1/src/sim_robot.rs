@@ -157,6 +157,7 @@ pub struct SimGo1 {
     error: Arc<std::sync::Mutex<Option<String>>>,
     shape: (usize, usize),
     mocap: Latest<[f64; 7]>,
+    base_mocap: Latest<[f64; 7]>,
     header: Option<RecordingHeader>,
     frames: Latest<RecordedFrame>,
 }
@@ -245,6 +246,7 @@ impl SimGo1 {
         let tactile = Latest::new();
         let status = Latest::new();
         let mocap = Latest::new();
+        let base_mocap = Latest::new();
         let error = Arc::new(std::sync::Mutex::new(None));
         let (sh, err) = (Arc::clone(&shared), Arc::clone(&error));
         let frames = Latest::new();
@@ -252,6 +254,7 @@ impl SimGo1 {
             tactile: tactile.clone(),
             status: status.clone(),
             mocap: mocap.clone(),
+            base_mocap: base_mocap.clone(),
             frames: frames.clone(),
         };
         let thread = std::thread::spawn(move || {
@@ -272,6 +275,7 @@ impl SimGo1 {
             error,
             shape,
             mocap,
+            base_mocap,
             header,
             frames,
         })
@@ -323,6 +327,12 @@ impl SimGo1 {
     /// what a motion-capture system gives on the real robot.
     pub fn mocap(&self) -> Latest<[f64; 7]> {
         self.mocap.clone()
+    }
+
+    /// The base's pose in the world `[x, y, z, qw, qx, qy, qz]` (m; the z axis up), published
+    /// every step: the simulator's truth, as motion capture of the base gives on a real robot.
+    pub fn base_mocap(&self) -> Latest<[f64; 7]> {
+        self.base_mocap.clone()
     }
 
     /// The simulated robot's full state as a frame of the recording format, published every
@@ -388,6 +398,7 @@ struct Outputs {
     tactile: Latest<TaxelMap>,
     status: Latest<SimStatus>,
     mocap: Latest<[f64; 7]>,
+    base_mocap: Latest<[f64; 7]>,
     frames: Latest<RecordedFrame>,
 }
 
@@ -550,6 +561,8 @@ fn run(
                 out.tactile.publish(env.tactile_map().clone());
             }
         }
+        let (p, [qw, qx, qy, qz]) = (s.base_pos_w.map(f64::from), quat.map(f64::from));
+        out.base_mocap.publish([p[0], p[1], p[2], qw, qx, qy, qz]);
         if let Some(iso) = env.object_in_base() {
             let (t, q) = (iso.translation.vector, iso.rotation.quaternion());
             out.mocap.publish([t.x, t.y, t.z, q.w, q.i, q.j, q.k]);

@@ -1,8 +1,8 @@
 //! What a user of the published crates does first, outside the locotouch workspace and on the
 //! crates.io releases of every dependency: steps a `BatchEnv`, evaluates the shipped teacher
 //! on a few trajectories of the paper's protocol, drives the simulated Go1 over its UDP
-//! protocol, records a run in the recording format and diagnoses it with the discrepancy
-//! workflow's sensor tier. Exits non-zero (with what failed) if anything does not hold.
+//! protocol, records a run in the recording format (and through the MCAP container) and
+//! diagnoses it with the discrepancy workflow's sensor tier. Exits non-zero (with what failed) if anything does not hold.
 //!
 //! `cargo run --manifest-path tests/consumer/Cargo.toml [-- trajectories]` (default 8).
 
@@ -18,6 +18,7 @@ use locotouch_env::recording::{RecordingHeader, RecordingReader, RecordingWriter
 use locotouch_env::training::{EvalConfig, MeanAction, TrainRecipe, evaluate, load_actor_critic};
 use locotouch_env::world::{RAPIER_BUILD, RapierBuild};
 use locotouch_env::{BatchEnv, EnvConfig};
+use locotouch_foxglove::{McapConfig, McapRecorder, read_mcap_recording};
 use locotouch_go1::{CrcMode, LowCmd, LowState, SimGo1, SimGo1Config};
 use locotouch_policy::Threads;
 use locotouch_tactile::ObjectShape;
@@ -142,6 +143,22 @@ fn diagnosed_recording() -> Result<()> {
     let reader = RecordingReader::new(std::io::Cursor::new(writer.finish()?))?;
     let header = reader.header().clone();
     let back = reader.collect::<std::result::Result<Vec<_>, _>>()?;
+    // The same recording through the MCAP container (as Foxglove opens it) and back.
+    let path = std::env::temp_dir().join(format!("locotouch-consumer-{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let mut mcap = McapRecorder::create(&path, &header, &McapConfig::default())?;
+    for f in &back {
+        mcap.write_frame(f);
+    }
+    mcap.finish()?;
+    let (via_header, via_mcap) = read_mcap_recording(&path)?;
+    let mcap_bytes = std::fs::metadata(&path)?.len();
+    std::fs::remove_file(&path).ok();
+    check(
+        via_header == header && via_mcap == back,
+        "the MCAP container gave other frames back".into(),
+    )?;
+    let back = via_mcap;
     let trace = WorldTrace::from_frames(&header, &back)?;
     let maps: Vec<_> = back.into_iter().map(|f| f.taxels).collect();
     let config = DiagnosisConfig {
@@ -155,7 +172,7 @@ fn diagnosed_recording() -> Result<()> {
         format!("named {:?}", d.effects),
     )?;
     println!(
-        "diagnosed_recording: {} frames, named {:?}, gap {:.2} % -> {:.2} %",
+        "diagnosed_recording: {} frames (through MCAP, {mcap_bytes} bytes), named {:?}, gap {:.2} % -> {:.2} %",
         maps.len(),
         d.effects,
         100.0 * d.gap_before,
