@@ -9,14 +9,13 @@ use std::sync::Arc;
 
 use foxglove::{Context, WebSocketServer, WebSocketServerHandle};
 use locotouch_env::recording::RecordingHeader;
-use locotouch_go1::{Fault, Mode, RunEvent, RunSink, RuntimeError, StepRecord};
+use locotouch_go1::{Fault, Mode};
 use serde::{Deserialize, Serialize};
 
 use crate::channels::{EventLevel, RunChannels, Sample};
 use crate::error::{Result, VizError};
 use crate::mcap_file::now_unix_ns;
 use crate::scene::LegOdometry;
-use crate::sink::with_sample;
 
 /// Settings of the live server.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -181,24 +180,7 @@ impl Drop for LiveView {
     }
 }
 
-impl RunSink for LiveView {
-    fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
-        // The odometry sees every step (it integrates), the viewers the thinned ones.
-        let mut odometry = std::mem::take(&mut self.odometry);
-        with_sample(step, &mut odometry, |s| self.offer(s));
-        self.odometry = odometry;
-        Ok(())
-    }
-
-    fn event(&mut self, t_s: f64, event: &RunEvent) -> Result<(), RuntimeError> {
-        match *event {
-            RunEvent::Mode { mode, fault } => self.mode(t_s, mode, fault),
-        }
-        Ok(())
-    }
-
-    fn finish(self: Box<Self>) -> Result<(), RuntimeError> {
-        self.stop();
-        Ok(())
-    }
-}
+crate::sink::run_sink!(LiveView, offer, |view: LiveView| {
+    view.stop();
+    Ok(())
+});

@@ -1,6 +1,6 @@
 //! The recorders and the live view as sinks of a deployment's policy thread.
 
-use locotouch_go1::{RunEvent, RunSink, RuntimeError, StepRecord, recorded_frame};
+use locotouch_go1::{StepRecord, recorded_frame};
 
 use crate::channels::{Sample, StepTiming};
 use crate::mcap_file::McapRecorder;
@@ -34,23 +34,45 @@ pub(crate) fn with_sample<R>(
     f(&sample)
 }
 
-impl RunSink for McapRecorder {
-    fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
-        let mut odometry = std::mem::take(&mut self.odometry);
-        with_sample(step, &mut odometry, |s| self.write(s));
-        self.odometry = odometry;
-        Ok(())
-    }
+/// `RunSink` for a view with `$take(&mut self, &Sample)`, `mode(t_s, mode, fault)` and an
+/// `odometry` field; `$finish` ends it.
+macro_rules! run_sink {
+    ($view:ty, $take:ident, $finish:expr) => {
+        impl locotouch_go1::RunSink for $view {
+            fn record(
+                &mut self,
+                step: &locotouch_go1::StepRecord,
+            ) -> Result<(), locotouch_go1::RuntimeError> {
+                // The odometry sees every step (it integrates), whatever the view keeps.
+                let mut odometry = std::mem::take(&mut self.odometry);
+                crate::sink::with_sample(step, &mut odometry, |s| {
+                    self.$take(s);
+                });
+                self.odometry = odometry;
+                Ok(())
+            }
 
-    fn event(&mut self, t_s: f64, event: &RunEvent) -> Result<(), RuntimeError> {
-        match *event {
-            RunEvent::Mode { mode, fault } => self.mode(t_s, mode, fault),
+            fn event(
+                &mut self,
+                t_s: f64,
+                event: &locotouch_go1::RunEvent,
+            ) -> Result<(), locotouch_go1::RuntimeError> {
+                match *event {
+                    locotouch_go1::RunEvent::Mode { mode, fault } => self.mode(t_s, mode, fault),
+                }
+                Ok(())
+            }
+
+            fn finish(self: Box<Self>) -> Result<(), locotouch_go1::RuntimeError> {
+                let finish: fn($view) -> Result<(), crate::VizError> = $finish;
+                Ok(finish(*self)?)
+            }
         }
-        Ok(())
-    }
-
-    fn finish(self: Box<Self>) -> Result<(), RuntimeError> {
-        McapRecorder::finish(*self)?;
-        Ok(())
-    }
+    };
 }
+#[cfg(feature = "live")]
+pub(crate) use run_sink;
+
+run_sink!(McapRecorder, write, |rec: McapRecorder| rec
+    .finish()
+    .map(drop));
