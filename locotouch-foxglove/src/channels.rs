@@ -83,6 +83,10 @@ pub struct Sample<'a> {
     pub mode: Option<Mode>,
     /// Timing figures.
     pub timing: StepTiming,
+    /// Whether the instant is a frame of the recording format (a policy step); `false` for
+    /// the robot outside the policy (standing up, lying down): then only the views' channels
+    /// get it, not `/locotouch/frame`, `/joint_targets` or `/cmd`.
+    pub recording_frame: bool,
 }
 
 impl<'a> Sample<'a> {
@@ -94,6 +98,7 @@ impl<'a> Sample<'a> {
             joint_torques_nm: None,
             mode: None,
             timing: StepTiming::default(),
+            recording_frame: true,
         }
     }
 }
@@ -309,7 +314,9 @@ impl RunChannels {
                 .log_with_time(&scene_update(t, Some(&self.object)), t);
             self.last_scene_ns = Some(t);
         }
-        self.frame.log_with_meta(frame_line(f).as_bytes(), meta());
+        if s.recording_frame {
+            self.frame.log_with_meta(frame_line(f).as_bytes(), meta());
+        }
         let zero = [0.0; NUM_JOINTS];
         let q = f.q.unwrap_or(zero);
         self.tf.log_with_time(
@@ -336,7 +343,7 @@ impl RunChannels {
                 t,
             );
         }
-        if let Some(target) = f.q_target {
+        if let Some(target) = f.q_target.filter(|_| s.recording_frame) {
             self.targets.log_with_time(
                 &JointStates {
                     timestamp: Some(timestamp(t)),
@@ -358,7 +365,7 @@ impl RunChannels {
                 t,
             );
         }
-        if let Some(c) = f.cmd {
+        if let Some(c) = f.cmd.filter(|_| s.recording_frame) {
             Self::log_json(
                 &self.command,
                 &json!({"vx_m_s": c[0], "vy_m_s": c[1], "wz_rad_s": c[2]}),

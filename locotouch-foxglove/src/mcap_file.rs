@@ -115,7 +115,9 @@ impl McapRecorder {
     /// Writes one instant of the run.
     pub fn write(&mut self, sample: &Sample) {
         self.channels.log(sample);
-        self.frames += 1;
+        if sample.recording_frame {
+            self.frames += 1;
+        }
     }
 
     /// Writes a frame with nothing else (a recording converted from JSON Lines).
@@ -133,7 +135,7 @@ impl McapRecorder {
         self.channels.log_event(t_s, level, message);
     }
 
-    /// Frames written so far.
+    /// Recording frames written so far (instants outside the policy not counted).
     pub fn frames(&self) -> u64 {
         self.frames
     }

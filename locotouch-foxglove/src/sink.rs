@@ -10,6 +10,7 @@ use crate::scene::LegOdometry;
 /// leg odometry's estimate from the IMU and the joints), the motors' torques, mode and timing.
 pub(crate) fn with_sample<R>(
     step: &StepRecord,
+    recording_frame: bool,
     odometry: &mut LegOdometry,
     f: impl FnOnce(&Sample) -> R,
 ) -> R {
@@ -27,9 +28,10 @@ pub(crate) fn with_sample<R>(
         joint_torques_nm: Some(step.state.joint_torques().map(f64::from)),
         mode: Some(step.mode),
         timing: StepTiming {
-            policy_compute_s: Some(step.compute_s),
+            policy_compute_s: recording_frame.then_some(step.compute_s),
             low_level: step.low_level,
         },
+        recording_frame,
     };
     f(&sample)
 }
@@ -38,17 +40,31 @@ pub(crate) fn with_sample<R>(
 /// `odometry` field; `$finish` ends it.
 macro_rules! run_sink {
     ($view:ty, $take:ident, $finish:expr) => {
+        impl $view {
+            fn take_step(&mut self, step: &locotouch_go1::StepRecord, recording_frame: bool) {
+                // The odometry sees every step (it integrates), whatever the view keeps.
+                let mut odometry = std::mem::take(&mut self.odometry);
+                crate::sink::with_sample(step, recording_frame, &mut odometry, |s| {
+                    self.$take(s);
+                });
+                self.odometry = odometry;
+            }
+        }
+
         impl locotouch_go1::RunSink for $view {
             fn record(
                 &mut self,
                 step: &locotouch_go1::StepRecord,
             ) -> Result<(), locotouch_go1::RuntimeError> {
-                // The odometry sees every step (it integrates), whatever the view keeps.
-                let mut odometry = std::mem::take(&mut self.odometry);
-                crate::sink::with_sample(step, &mut odometry, |s| {
-                    self.$take(s);
-                });
-                self.odometry = odometry;
+                self.take_step(step, true);
+                Ok(())
+            }
+
+            fn idle(
+                &mut self,
+                step: &locotouch_go1::StepRecord,
+            ) -> Result<(), locotouch_go1::RuntimeError> {
+                self.take_step(step, false);
                 Ok(())
             }
 

@@ -295,6 +295,69 @@ pub fn recorder(
     Ok(Box::new(RunRecorder::new(out, header)?))
 }
 
+/// The step's record from the slots: the object's and the base's motion-capture poses, the
+/// loop's timing; an empty 17 x 13 map without a tactile stream.
+#[allow(clippy::too_many_arguments)]
+fn step_record<'a>(
+    slots: &LoopSlots,
+    t_s: f64,
+    state: &'a LowState,
+    q_target: &'a [f32; NUM_JOINTS],
+    map: Option<&TaxelMap>,
+    cmd: [f32; 3],
+    mode: Mode,
+    compute_s: f64,
+) -> OwnedStep<'a> {
+    let pose = |slot: &Option<Latest<[f64; 7]>>| {
+        slot.as_ref()
+            .and_then(|m| m.read())
+            .map(|(pose, _, _)| pose)
+    };
+    OwnedStep {
+        taxels: map.cloned().unwrap_or_else(|| TaxelMap::zeros(17, 13)),
+        t_s,
+        state,
+        q_target,
+        object_in_base: pose(&slots.object_in_base),
+        base_in_world: pose(&slots.base_in_world),
+        cmd,
+        mode,
+        compute_s,
+        low_level: slots.timing.read().map(|(t, _, _)| t),
+    }
+}
+
+/// A [`StepRecord`] with its map owned.
+struct OwnedStep<'a> {
+    taxels: TaxelMap,
+    t_s: f64,
+    state: &'a LowState,
+    q_target: &'a [f32; NUM_JOINTS],
+    object_in_base: Option<[f64; 7]>,
+    base_in_world: Option<[f64; 7]>,
+    cmd: [f32; 3],
+    mode: Mode,
+    compute_s: f64,
+    low_level: Option<crate::runtime::LoopTiming>,
+}
+
+impl OwnedStep<'_> {
+    fn record(&self) -> StepRecord<'_> {
+        StepRecord {
+            t_s: self.t_s,
+            state: self.state,
+            q_target: self.q_target,
+            taxels: &self.taxels,
+            object_in_base: self.object_in_base,
+            cmd: self.cmd,
+            mode: self.mode,
+            base_in_world: self.base_in_world,
+            compute_s: self.compute_s,
+            low_level: self.low_level,
+        }
+    }
+}
+
 /// Starts the policy thread. `command` holds the operator's velocity command (vx m/s, vy m/s,
 /// wz rad/s); `tactile` the newest map (required when the controller takes touch).
 pub fn spawn_policy<C: Controller + 'static>(
@@ -364,6 +427,29 @@ pub fn spawn_policy<C: Controller + 'static>(
             let policy_mode = matches!(mode, Some(Mode::Policy | Mode::ZeroCommandPolicy));
             if !policy_mode {
                 in_policy = false;
+                // The robot outside the policy (standing up, lying down) for the views.
+                if let (Some(rec), Some(mode)) = (recorder.as_mut(), mode)
+                    && let Some((state, _, _)) = slots.state.read()
+                {
+                    let map = slots.tactile.as_ref().and_then(|t| match t.try_read() {
+                        Read::Value { value, .. } => Some(value),
+                        _ => None,
+                    });
+                    let q = state.joint_positions();
+                    let step = step_record(
+                        &slots,
+                        (at - start).as_secs_f64(),
+                        &state,
+                        &q,
+                        map.as_ref(),
+                        [0.0; 3],
+                        mode,
+                        0.0,
+                    );
+                    if let Err(e) = rec.idle(&step.record()) {
+                        fail(&mut report, format!("recording: {e}"));
+                    }
+                }
                 continue;
             }
             let Some((state, _, _)) = slots.state.read() else {
@@ -431,38 +517,17 @@ pub fn spawn_policy<C: Controller + 'static>(
                 report.deadline_misses += 1;
             }
             if let Some(rec) = recorder.as_mut() {
-                let empty;
-                let taxels = match &map {
-                    Some(m) => m,
-                    None => {
-                        // No tactile stream: an empty map of the recording's 17 x 13 sensor.
-                        empty = TaxelMap::zeros(17, 13);
-                        &empty
-                    }
-                };
-                let object_in_base = slots
-                    .object_in_base
-                    .as_ref()
-                    .and_then(|m| m.read())
-                    .map(|(pose, _, _)| pose);
-                let base_in_world = slots
-                    .base_in_world
-                    .as_ref()
-                    .and_then(|m| m.read())
-                    .map(|(pose, _, _)| pose);
-                let step = StepRecord {
-                    t_s: (at - start).as_secs_f64(),
-                    state: &state,
-                    q_target: &targets,
-                    taxels,
-                    object_in_base,
+                let step = step_record(
+                    &slots,
+                    (at - start).as_secs_f64(),
+                    &state,
+                    &targets,
+                    map.as_ref(),
                     cmd,
-                    mode: mode.unwrap_or(Mode::Policy),
-                    base_in_world,
-                    compute_s: compute,
-                    low_level: slots.timing.read().map(|(t, _, _)| t),
-                };
-                match rec.record(&step) {
+                    mode.unwrap_or(Mode::Policy),
+                    compute,
+                );
+                match rec.record(&step.record()) {
                     Ok(()) => report.recorded_frames += 1,
                     Err(e) => fail(&mut report, format!("recording: {e}")),
                 }

@@ -60,6 +60,14 @@ pub enum RunEvent {
 pub trait RunSink: Send {
     /// One policy step (in a policy mode).
     fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError>;
+    /// The robot at a policy tick outside the policy modes (standing up, standing, lying
+    /// down, damped), for views that draw the whole run (default: ignored; the recording
+    /// format holds policy steps only). Its `q_target` is the measured positions (the
+    /// supervisor's targets are not the policy thread's to know), its command zero.
+    fn idle(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
+        let _ = step;
+        Ok(())
+    }
     /// An event at `t_s` since the run started, s (default: ignored).
     fn event(&mut self, t_s: f64, event: &RunEvent) -> Result<(), RuntimeError> {
         let _ = (t_s, event);
@@ -77,6 +85,10 @@ pub struct RunSinks(pub Vec<Box<dyn RunSink>>);
 impl RunSink for RunSinks {
     fn record(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
         first_error(self.0.iter_mut().map(|s| s.record(step)))
+    }
+
+    fn idle(&mut self, step: &StepRecord) -> Result<(), RuntimeError> {
+        first_error(self.0.iter_mut().map(|s| s.idle(step)))
     }
 
     fn event(&mut self, t_s: f64, event: &RunEvent) -> Result<(), RuntimeError> {

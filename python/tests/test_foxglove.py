@@ -102,14 +102,24 @@ def test_every_channel_of_a_deployment_reads_back_with_its_well_known_schema(dep
     header = json.loads(deploy_run["jsonl"].read_text().splitlines()[0])
     assert m["json"]["/locotouch/header"] == [header]
     assert m["json"]["/locotouch/frame"] == frames
-    for topic in ("/tf", "/tactile/image", "/tactile/grid", "/joint_states", "/joint_targets",
-                  "/foot_contacts", "/cmd", "/timing"):
-        assert len(m["times"][topic]) == n, topic
     # Log times follow the frames' t (ns since the epoch, one run start).
     t0 = m["times"]["/locotouch/frame"][0] - round(frames[0]["t"] * 1e9)
-    for t_ns, f in zip(m["times"]["/joint_states"], frames):
-        assert abs(t_ns - t0 - round(f["t"] * 1e9)) <= 1, (t_ns, f["t"])
-    for js, jt, f in zip(m["decoded"]["/joint_states"], m["decoded"]["/joint_targets"], frames):
+    frame_ns = [t0 + round(f["t"] * 1e9) for f in frames]
+    for topic in ("/joint_targets", "/cmd"):
+        assert len(m["times"][topic]) == n, topic  # policy steps only
+    # The views' channels also hold the robot outside the policy (standing up, lying down),
+    # at the policy thread's 50 Hz: more messages than frames, one at each frame's time.
+    at = {}
+    for topic in ("/tf", "/tactile/image", "/tactile/grid", "/joint_states", "/foot_contacts",
+                  "/timing", "/joint_targets", "/cmd"):
+        msgs = m["decoded"][topic] or m["json"][topic]
+        by_time = dict(zip(m["times"][topic], msgs))
+        missing = [t for t in frame_ns if t not in by_time]
+        assert not missing, (topic, len(missing))
+        at[topic] = [by_time[t] for t in frame_ns]
+    assert len(m["times"]["/tf"]) > n + 100  # 2 s of standing up at 50 Hz at least
+    assert m["times"]["/tf"][0] < frame_ns[0]
+    for js, jt, f in zip(at["/joint_states"], at["/joint_targets"], frames):
         assert [j.name for j in js.joints] == JOINTS
         assert [j.position for j in js.joints] == f["q"]
         assert [j.velocity for j in js.joints] == f["dq"]
@@ -117,19 +127,19 @@ def test_every_channel_of_a_deployment_reads_back_with_its_well_known_schema(dep
         assert [j.position for j in jt.joints] == f["q_target"]
     # Torques: the motors' estimates, not zeros, once the policy drives the joints.
     assert max(abs(j.effort) for js in m["decoded"]["/joint_states"] for j in js.joints) > 1.0
-    for img, grid, f in zip(m["decoded"]["/tactile/image"], m["decoded"]["/tactile/grid"], frames):
+    for img, grid, f in zip(at["/tactile/image"], at["/tactile/grid"], frames):
         assert (img.width, img.height, img.encoding, img.step) == (13, 17, "mono8", 13)
         assert bytes(img.data) == bytes(255 if c == "1" else 0 for c in f["taxels"])
         assert grid.column_count == 13 and grid.fields[0].name == "contact"
         # The grid's data rows run from the back row to the front one.
         rows = [f["taxels"][13 * r: 13 * r + 13] for r in range(17)]
         assert bytes(grid.data) == bytes(int(c) for row in reversed(rows) for c in row)
-    for c, f in zip(m["json"]["/foot_contacts"], frames):
+    for c, f in zip(at["/foot_contacts"], frames):
         assert [c[k] for k in ("FR", "FL", "RR", "RL")] == f["foot_contact"]
-    for c, f in zip(m["json"]["/cmd"], frames):
+    for c, f in zip(at["/cmd"], frames):
         assert [c["vx_m_s"], c["vy_m_s"], c["wz_rad_s"]] == f["cmd"]
     # The transforms: world -> base (the simulator's truth), the legs, the object in the base.
-    for tf, f in zip(m["decoded"]["/tf"], frames):
+    for tf, f in zip(at["/tf"], frames):
         by_child = {t.child_frame_id: t for t in tf.transforms}
         assert by_child["base"].parent_frame_id == "world"
         assert 0.05 < by_child["base"].translation.z < 0.5
@@ -161,7 +171,8 @@ def test_every_channel_of_a_deployment_reads_back_with_its_well_known_schema(dep
         assert any(msg.startswith(f"mode {mode}") for msg in logs), (mode, logs)
     # The loops' timing: the policy's compute time and the 500 Hz loop's ticks, increasing.
     timing = m["json"]["/timing"]
-    assert all(0 < t["policy_compute_s"] < 0.02 for t in timing)
+    assert all(0 < t["policy_compute_s"] < 0.02 for t in at["/timing"])
+    assert sum("policy_compute_s" in t for t in timing) == n
     ticks = [t["loop_ticks"] for t in timing]
     assert ticks == sorted(ticks) and ticks[-1] > ticks[0]
     assert all(0.0 < t["loop_period_s"] < 0.05 for t in timing)
