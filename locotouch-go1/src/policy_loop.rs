@@ -296,66 +296,43 @@ pub fn recorder(
 }
 
 /// The step's record from the slots: the object's and the base's motion-capture poses, the
-/// loop's timing; an empty 17 x 13 map without a tactile stream.
+/// loop's timing.
 #[allow(clippy::too_many_arguments)]
 fn step_record<'a>(
     slots: &LoopSlots,
     t_s: f64,
     state: &'a LowState,
     q_target: &'a [f32; NUM_JOINTS],
-    map: Option<&TaxelMap>,
+    taxels: &'a TaxelMap,
     cmd: [f32; 3],
     mode: Mode,
     compute_s: f64,
-) -> OwnedStep<'a> {
+) -> StepRecord<'a> {
     let pose = |slot: &Option<Latest<[f64; 7]>>| {
         slot.as_ref()
             .and_then(|m| m.read())
             .map(|(pose, _, _)| pose)
     };
-    OwnedStep {
-        taxels: map.cloned().unwrap_or_else(|| TaxelMap::zeros(17, 13)),
+    StepRecord {
         t_s,
         state,
         q_target,
+        taxels,
         object_in_base: pose(&slots.object_in_base),
-        base_in_world: pose(&slots.base_in_world),
         cmd,
         mode,
+        base_in_world: pose(&slots.base_in_world),
         compute_s,
         low_level: slots.timing.read().map(|(t, _, _)| t),
     }
 }
 
-/// A [`StepRecord`] with its map owned.
-struct OwnedStep<'a> {
-    taxels: TaxelMap,
-    t_s: f64,
-    state: &'a LowState,
-    q_target: &'a [f32; NUM_JOINTS],
-    object_in_base: Option<[f64; 7]>,
-    base_in_world: Option<[f64; 7]>,
-    cmd: [f32; 3],
-    mode: Mode,
-    compute_s: f64,
-    low_level: Option<crate::runtime::LoopTiming>,
-}
-
-impl OwnedStep<'_> {
-    fn record(&self) -> StepRecord<'_> {
-        StepRecord {
-            t_s: self.t_s,
-            state: self.state,
-            q_target: self.q_target,
-            taxels: &self.taxels,
-            object_in_base: self.object_in_base,
-            cmd: self.cmd,
-            mode: self.mode,
-            base_in_world: self.base_in_world,
-            compute_s: self.compute_s,
-            low_level: self.low_level,
-        }
-    }
+/// The newest tactile map, if the runtime has a stream and a map is there (a busy slot: none).
+fn newest_map(slots: &LoopSlots) -> Option<TaxelMap> {
+    slots.tactile.as_ref().and_then(|t| match t.try_read() {
+        Read::Value { value, .. } => Some(value),
+        _ => None,
+    })
 }
 
 /// Starts the policy thread. `command` holds the operator's velocity command (vx m/s, vy m/s,
@@ -410,6 +387,8 @@ pub fn spawn_policy<C: Controller + 'static>(
             report.last_error = Some(e);
         };
         let mut last_mode = None;
+        // No tactile stream: the recording holds an empty map of its 17 x 13 sensor.
+        let no_map = TaxelMap::zeros(17, 13);
         while !flag.load(Ordering::Relaxed) {
             let at = wait_for(&mut next, period);
             jitter.tick(at, period);
@@ -431,22 +410,19 @@ pub fn spawn_policy<C: Controller + 'static>(
                 if let (Some(rec), Some(mode)) = (recorder.as_mut(), mode)
                     && let Some((state, _, _)) = slots.state.read()
                 {
-                    let map = slots.tactile.as_ref().and_then(|t| match t.try_read() {
-                        Read::Value { value, .. } => Some(value),
-                        _ => None,
-                    });
+                    let map = newest_map(&slots);
                     let q = state.joint_positions();
                     let step = step_record(
                         &slots,
                         (at - start).as_secs_f64(),
                         &state,
                         &q,
-                        map.as_ref(),
+                        map.as_ref().unwrap_or(&no_map),
                         [0.0; 3],
                         mode,
                         0.0,
                     );
-                    if let Err(e) = rec.idle(&step.record()) {
+                    if let Err(e) = rec.idle(&step) {
                         fail(&mut report, format!("recording: {e}"));
                     }
                 }
@@ -456,13 +432,7 @@ pub fn spawn_policy<C: Controller + 'static>(
                 report.waiting += 1;
                 continue;
             };
-            let map: Option<TaxelMap> = match &slots.tactile {
-                Some(t) => match t.try_read() {
-                    Read::Value { value, .. } => Some(value),
-                    _ => None,
-                },
-                None => None,
-            };
+            let map = newest_map(&slots);
             if tactile_dim > 0 && map.is_none() {
                 report.waiting += 1;
                 continue;
@@ -522,12 +492,12 @@ pub fn spawn_policy<C: Controller + 'static>(
                     (at - start).as_secs_f64(),
                     &state,
                     &targets,
-                    map.as_ref(),
+                    map.as_ref().unwrap_or(&no_map),
                     cmd,
                     mode.unwrap_or(Mode::Policy),
                     compute,
                 );
-                match rec.record(&step.record()) {
+                match rec.record(&step) {
                     Ok(()) => report.recorded_frames += 1,
                     Err(e) => fail(&mut report, format!("recording: {e}")),
                 }
