@@ -11,6 +11,9 @@
 //! # The same run as MCAP for Foxglove too, and served live on ws://127.0.0.1:8765:
 //! cargo run --release --example deploy -- --robot sim --checkpoint student.safetensors \
 //!     --record run.jsonl --record run.mcap --foxglove 8765
+//! # On ROS 2 too (topics joint_states, imu/data, tactile/image, odom, ...; cmd_vel steers):
+//! cargo run --release --example deploy -- --robot sim --checkpoint student.safetensors \
+//!     --ros2 --operator ros2
 //! # A real Go1 (low-level mode entered on the remote; the robot hung up for the first try):
 //! cargo run --release --example deploy -- --robot udp://192.168.123.10:8007 \
 //!     --checkpoint student.safetensors --tactile /dev/ttyUSB0 --operator remote
@@ -45,6 +48,7 @@ use locotouch_go1::{
     TactileSource, UdpLink, UnitreeRemote, load_controller, recorder,
 };
 use locotouch_policy::{Student, StudentConfig};
+use locotouch_ros2::{BridgeConfig, CmdVelConfig, Ros2Bridge, Ros2Config, Ros2Node, Ros2Operator};
 use locotouch_tactile::ObjectShape;
 
 #[derive(Parser, Debug)]
@@ -60,8 +64,10 @@ struct Args {
     /// the simulated robot, `/dev/ttyUSB0` on a real one (when the policy takes touch).
     #[arg(long)]
     tactile: Option<String>,
-    /// Operator: `script`, `remote`, `keyboard` or `joystick:PATH`. Default: `script` on the
-    /// simulated robot, `remote` on a real one.
+    /// Operator: `script`, `remote`, `keyboard`, `joystick:PATH`, or `ros2` (the sticks from
+    /// ROS 2's cmd_vel, the D-pad from the script on the simulated robot and the remote on a
+    /// real one; `ros2:SOURCE` takes it from SOURCE). Default: `script` on the simulated
+    /// robot, `remote` on a real one.
     #[arg(long)]
     operator: Option<String>,
     /// How long to run, s (0: until the operator has laid the robot down: lie-down done and
@@ -77,6 +83,20 @@ struct Args {
     /// (Foxglove: "Open connection", ws://127.0.0.1:PORT), thinned to 25 samples a second.
     #[arg(long)]
     foxglove: Option<u16>,
+    /// Bridge the run to ROS 2 (joint_states, imu/data, tactile/image, foot_contacts, odom,
+    /// supervisor/mode; `--operator ros2` listens on cmd_vel): a node in `--ros2-domain`.
+    #[arg(long)]
+    ros2: bool,
+    /// The ROS 2 domain (ROS_DOMAIN_ID). Default: $ROS_DOMAIN_ID, else 0.
+    #[arg(long)]
+    ros2_domain: Option<u16>,
+    /// The ROS 2 node's namespace (topics under it).
+    #[arg(long, default_value = "/")]
+    ros2_namespace: String,
+    /// Keep the ROS 2 node's traffic on 127.0.0.1 (unicast discovery on loopback; peers need
+    /// the same, docs/ros2.md). Without it, ROS 2's normal multicast discovery.
+    #[arg(long)]
+    ros2_loopback: bool,
     /// Write the reports as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -416,20 +436,82 @@ fn run(args: Args) -> Result<(), BoxError> {
         );
         sinks.push(Box::new(live));
     }
-    let recorder: Option<Recorder> =
-        (!sinks.is_empty()).then(|| Box::new(RunSinks(sinks)) as Recorder);
     // The remote's bytes come inside the states the low-level loop publishes.
     let state = Latest::new();
     let operator_name = args
         .operator
         .clone()
         .unwrap_or_else(|| if sim { "script" } else { "remote" }.into());
-    let operator = operator(
-        &operator_name,
-        args.seconds,
-        config.safety.interpolation_s,
-        &state,
-    )?;
+    let ros2_node = if args.ros2 || operator_name.starts_with("ros2") {
+        let domain_id = match args.ros2_domain {
+            Some(d) => d,
+            None => match std::env::var("ROS_DOMAIN_ID") {
+                Ok(v) if !v.trim().is_empty() => v
+                    .trim()
+                    .parse()
+                    .map_err(|e| format!("ROS_DOMAIN_ID {v:?}: {e}"))?,
+                _ => 0,
+            },
+        };
+        let ros2 = Ros2Config {
+            domain_id,
+            namespace: args.ros2_namespace.clone(),
+            only_networks: if args.ros2_loopback {
+                vec![std::net::Ipv4Addr::LOCALHOST.into()]
+            } else {
+                Vec::new()
+            },
+            ..Ros2Config::default()
+        };
+        let node = Ros2Node::open(&ros2)?;
+        println!(
+            "ROS 2: node {}/{} in domain {domain_id}{}",
+            ros2.namespace.trim_end_matches('/'),
+            ros2.node_name,
+            if args.ros2_loopback {
+                " (127.0.0.1 only)"
+            } else {
+                ""
+            }
+        );
+        Some(node)
+    } else {
+        None
+    };
+    let mut bridge_counts = None;
+    if args.ros2
+        && let Some(node) = &ros2_node
+    {
+        let bridge = Ros2Bridge::start(node, &BridgeConfig::default())?;
+        bridge_counts = Some(bridge.counts_handle());
+        sinks.push(Box::new(bridge));
+    }
+    let recorder: Option<Recorder> =
+        (!sinks.is_empty()).then(|| Box::new(RunSinks(sinks)) as Recorder);
+    let mut cmd_vel_counts = None;
+    let operator = match (operator_name.strip_prefix("ros2"), &ros2_node) {
+        (Some(rest), Some(node)) => {
+            let buttons = match rest.strip_prefix(':') {
+                Some(source) => source.to_string(),
+                None if rest.is_empty() => if sim { "script" } else { "remote" }.into(),
+                None => return Err(format!("unknown operator {operator_name:?}").into()),
+            };
+            let cmd_vel = Ros2Operator::new(node, CmdVelConfig::default())?.with_buttons(operator(
+                &buttons,
+                args.seconds,
+                config.safety.interpolation_s,
+                &state,
+            )?);
+            cmd_vel_counts = Some(cmd_vel.counts_handle());
+            Box::new(cmd_vel)
+        }
+        _ => operator(
+            &operator_name,
+            args.seconds,
+            config.safety.interpolation_s,
+            &state,
+        )?,
+    };
     let parts = DeployParts {
         recorder,
         mocap: sim_robot.as_ref().map(SimGo1::mocap),
@@ -525,6 +607,20 @@ fn run(args: Args) -> Result<(), BoxError> {
             r.steps, r.commands, r.states, r.overruns
         );
     }
+    if let Some(c) = &bridge_counts {
+        let c = c.get();
+        println!(
+            "ROS 2 bridge: {} steps queued, {} dropped, {} messages published ({} modes), {} errors",
+            c.steps, c.dropped, c.published, c.modes, c.errors
+        );
+    }
+    if let Some(c) = &cmd_vel_counts {
+        let c = c.get();
+        println!(
+            "cmd_vel: {} twists, {} non-finite refused, {} malformed, {} stale polls",
+            c.received, c.non_finite, c.malformed, c.stale_polls
+        );
+    }
     for path in &args.record {
         println!(
             "recorded {} frames to {}",
@@ -562,6 +658,10 @@ fn run(args: Args) -> Result<(), BoxError> {
             "policy": report.policy,
             "tactile": report.tactile,
             "operator": report.operator,
+            "ros2": {
+                "bridge": bridge_counts.as_ref().map(|c| c.get()),
+                "cmd_vel": cmd_vel_counts.as_ref().map(|c| c.get()),
+            },
         });
         std::fs::write(path, serde_json::to_string_pretty(&json)?)?;
         println!("report: {}", path.display());

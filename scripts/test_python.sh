@@ -15,18 +15,23 @@ cd "$(dirname "$0")/.."
 # Ray for the distributed trainers' tests (a local cluster on 127.0.0.1; usage statistics off),
 # safetensors for writing networks trained elsewhere as a model directory; the independent
 # readers of our MCAP recordings and live view (mcap + mcap-protobuf-support, protobuf,
-# websockets for a client of the Foxglove protocol).
+# websockets for a client of the Foxglove protocol); Cyclone DDS, the independent ROS 2 peer of
+# the bridge's tests.
 python3 -m pip install --quiet --disable-pip-version-check "numpy>=1.24" "gymnasium>=1.0" "pytest>=7" \
   "safetensors>=0.4" \
   "ray>=2.40" \
-  "mcap>=1.2" "mcap-protobuf-support>=0.5" "protobuf>=5.29.6" "websockets>=13"
+  "mcap>=1.2" "mcap-protobuf-support>=0.5" "protobuf>=5.29.6" "websockets>=13" \
+  "cyclonedds==11.0.1"
 export RAY_USAGE_STATS_ENABLED=0
 
 if [ "${PIP:-0}" = "1" ]; then
   python3 -m pip install --quiet --disable-pip-version-check ./python
-  python3 -m pytest -q python/tests --ignore=python/tests/test_distributed.py
-  exec unshare --net --map-root-user \
+  python3 -m pytest -q python/tests --ignore=python/tests/test_distributed.py \
+    --ignore=python/tests/test_ros2.py
+  unshare --net --map-root-user \
     python3 scripts/loopback_netns.py python3 -m pytest -q python/tests/test_distributed.py
+  exec unshare --net --map-root-user \
+    python3 scripts/loopback_netns.py --veth python3 -m pytest -q python/tests/test_ros2.py
 fi
 
 # An extension module: no link to a libpython (the interpreter that imports it provides one).
@@ -40,6 +45,11 @@ suffix=$(python3 -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFI
 cp target/debug/lib_locotouch.so "$site/locotouch/_locotouch$suffix"
 # The Ray tests in a network namespace whose only interface is the loopback (a local
 # two-node cluster; no packet can leave 127.0.0.1), the rest as they are.
-PYTHONPATH="$site" python3 -m pytest -q python/tests --ignore=python/tests/test_distributed.py "$@"
+PYTHONPATH="$site" python3 -m pytest -q python/tests --ignore=python/tests/test_distributed.py \
+  --ignore=python/tests/test_ros2.py "$@"
 PYTHONPATH="$site" unshare --net --map-root-user \
   python3 scripts/loopback_netns.py python3 -m pytest -q python/tests/test_distributed.py "$@"
+# The ROS 2 bridge against Cyclone DDS, in a namespace with a veth pair besides the loopback
+# (its counters show that nothing left 127.0.0.1).
+PYTHONPATH="$site" unshare --net --map-root-user \
+  python3 scripts/loopback_netns.py --veth python3 -m pytest -q python/tests/test_ros2.py "$@"

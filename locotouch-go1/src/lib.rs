@@ -73,6 +73,7 @@ mod deploy;
 mod echo_robot;
 mod error;
 mod fault_proxy;
+pub mod frames;
 pub mod kinematics;
 mod operator;
 mod policy_loop;
