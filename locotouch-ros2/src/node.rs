@@ -153,17 +153,25 @@ impl Ros2Node {
         f(&mut node)
     }
 
+    fn topic<M: RosMessage>(
+        &self,
+        node: &mut Node,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> Result<ros2_client::dds::rustdds::Topic> {
+        let name = self.config.topic_name(topic)?;
+        node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
+            .map_err(|e| Ros2Error::dds(format!("creating topic {topic}"), format!("{e:?}")))
+    }
+
     /// A publisher of `M` on `topic` (relative to the namespace) with `qos`.
     pub fn publisher<M: RosMessage>(
         &self,
         topic: &str,
         qos: &QosProfile,
     ) -> Result<ros2_client::Publisher<M>> {
-        let name = self.config.topic_name(topic)?;
         self.with_node(|node| {
-            let t = node
-                .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
-                .map_err(|e| Ros2Error::dds(format!("creating topic {topic}"), format!("{e:?}")))?;
+            let t = self.topic::<M>(node, topic, qos)?;
             node.create_publisher::<M>(&t, None).map_err(|e| {
                 Ros2Error::dds(
                     format!("creating the publisher of {topic}"),
@@ -179,11 +187,8 @@ impl Ros2Node {
         topic: &str,
         qos: &QosProfile,
     ) -> Result<ros2_client::Subscription<M>> {
-        let name = self.config.topic_name(topic)?;
         self.with_node(|node| {
-            let t = node
-                .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
-                .map_err(|e| Ros2Error::dds(format!("creating topic {topic}"), format!("{e:?}")))?;
+            let t = self.topic::<M>(node, topic, qos)?;
             node.create_subscription::<M>(&t, None)
                 .map_err(|e| Ros2Error::dds(format!("subscribing to {topic}"), format!("{e:?}")))
         })
