@@ -60,3 +60,8 @@ pub use operator::{
 /// The ROS 2 client library the node is built on (QoS profiles for [`Ros2Node::publisher`]
 /// and [`Ros2Node::subscription`], the DDS layer underneath).
 pub use ros2_client;
+
+/// The README's example, compiled as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

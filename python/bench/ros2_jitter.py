@@ -78,7 +78,7 @@ def run(deploy: str, mode: str, seconds: float, tmp: Path, domain: int) -> dict:
     if "flood" in mode:
         args += ["--operator", "ros2:script"]
     stop, counts, threads = threading.Event(), {}, []
-    if "subscriber" in mode:
+    if mode.startswith("bridge +"):
         dp = DomainParticipant(domain)
         threads.append(threading.Thread(target=subscriber, args=(dp, stop, counts)))
         if "flood" in mode:
@@ -116,7 +116,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for mode, rs in results.items():
         med = lambda key: statistics.median(r[key] for r in rs)  # noqa: E731
-        traffic = f"{med('received'):.0f} received" if "subscriber" in mode else "-"
+        traffic = f"{med('received'):.0f} received" if mode.startswith("bridge +") else "-"
         if "flood" in mode:
             traffic += f", {med('sent'):.0f} sent on cmd_vel"
         print(f"| {mode} | {med('p50_us'):.0f} us | {med('p99_us'):.0f} us | {med('max_ms'):.1f} ms "
