@@ -25,7 +25,9 @@
 //! during the walk, as the paper's operator steers by eye), `remote` (the Unitree remote, read from
 //! the robot's state), `joystick:/dev/input/js0` (a DualSense or Xbox pad), `keyboard` (keys on
 //! standard input: `i` stand up, `k` lie down, `j` policy, `l` zero-command policy, `w a s d
-//! q e` to steer, `x` to stop). With `--seconds 0` the run ends once the operator has laid
+//! q e` to steer, `x` to stop), `ros2` (the sticks from ROS 2's `cmd_vel`, stale after 0.5 s;
+//! the D-pad from the script on the simulated robot, from the remote on a real one;
+//! `ros2:SOURCE` names it). With `--seconds 0` the run ends once the operator has laid
 //! the robot down. Without `--checkpoint` the simulated robot runs a freshly
 //! initialised (untrained) student: the stack runs end to end, the robot does not walk; a real
 //! robot refuses to run without a checkpoint.
