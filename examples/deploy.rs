@@ -208,8 +208,7 @@ fn sim_script(seconds: f64, stand_s: f64) -> ScriptedOperator {
 /// The stick travel that commands `value` of a `max` range through the operator's dead zone
 /// (the default 0.1).
 fn stick_for(value: f32, max: f32) -> f32 {
-    let d = locotouch_go1::OperatorConfig::default().deadzone;
-    value.signum() * (d + (1.0 - d) * (value.abs() / max).min(1.0))
+    locotouch_go1::OperatorConfig::default().stick_for(value, max)
 }
 
 /// The paper's real-world transport test as a script: stand up, load the cylinder (the

@@ -88,6 +88,17 @@ impl OperatorConfig {
             -dz(input.right[0]) * self.max_command[2],
         ]
     }
+
+    /// The stick travel in `[-1, 1]` that [`Self::command`] turns into `value` on an axis of
+    /// range `max` (through the dead zone; saturating at the range's end; 0 for 0, NaN or a
+    /// range that is not positive).
+    pub fn stick_for(&self, value: f32, max: f32) -> f32 {
+        if max.is_nan() || max <= 0.0 || value == 0.0 || !value.is_finite() {
+            return 0.0;
+        }
+        let d = self.deadzone.clamp(0.0, 0.99);
+        value.signum() * (d + (1.0 - d) * (value.abs() / max).min(1.0))
+    }
 }
 
 /// A scripted operator: inputs that take effect at given times after the first poll.

@@ -54,9 +54,7 @@ mod operator;
 pub use bridge::{BridgeConfig, BridgeCounts, CountsHandle, ODOM_FRAME, Ros2Bridge, topics};
 pub use error::{Result, Ros2Error};
 pub use node::{Ros2Config, Ros2Node};
-pub use operator::{
-    CmdVelConfig, CmdVelCounts, CmdVelCountsHandle, Ros2Operator, stick_for, sticks_for,
-};
+pub use operator::{CmdVelConfig, CmdVelCounts, CmdVelCountsHandle, Ros2Operator, sticks_for};
 /// The ROS 2 client library the node is built on (QoS profiles for [`Ros2Node::publisher`]
 /// and [`Ros2Node::subscription`], the DDS layer underneath).
 pub use ros2_client;

@@ -78,27 +78,14 @@ impl CmdVelCountsHandle {
     }
 }
 
-/// The stick travel in `[-1, 1]` that the command thread's dead zone and range turn into
-/// `value` (saturating at the range's end).
-pub fn stick_for(value: f64, max: f32, deadzone: f32) -> f32 {
-    let max = f64::from(max);
-    if max.is_nan() || max <= 0.0 || value == 0.0 || !value.is_finite() {
-        return 0.0;
-    }
-    let d = f64::from(deadzone.clamp(0.0, 0.99));
-    (value.signum() * (d + (1.0 - d) * (value.abs() / max).min(1.0))) as f32
-}
-
 /// The sticks that command `twist` (linear.x forward, linear.y left, angular.z yaw rate).
 pub fn sticks_for(twist: &Twist, config: &OperatorConfig) -> ([f32; 2], [f32; 2]) {
-    let (m, d) = (config.max_command, config.deadzone);
+    let m = config.max_command;
+    let stick = |v: f64, max: f32| config.stick_for(v as f32, max);
     // The command thread: vx = left y, vy = -left x, wz = -right x.
     (
-        [
-            -stick_for(twist.linear.y, m[1], d),
-            stick_for(twist.linear.x, m[0], d),
-        ],
-        [-stick_for(twist.angular.z, m[2], d), 0.0],
+        [-stick(twist.linear.y, m[1]), stick(twist.linear.x, m[0])],
+        [-stick(twist.angular.z, m[2]), 0.0],
     )
 }
 
@@ -263,6 +250,6 @@ mod tests {
             right,
         });
         assert!((cmd[0] - c.max_command[0]).abs() < 1e-6, "{cmd:?}");
-        assert_eq!(stick_for(f64::NAN, 0.5, 0.1), 0.0);
+        assert_eq!(c.stick_for(f32::NAN, 0.5), 0.0);
     }
 }
