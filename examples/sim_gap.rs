@@ -31,8 +31,8 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 use locotouch_discrepancy::{
-    DiagnosisConfig, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, EffectKind,
-    SensorEffect, SensorModel, WorldTrace, calibrate, diagnose, diagnose_dynamics,
+    DiagnosisConfig, DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, EffectKind, Progress,
+    SensorEffect, SensorModel, WorldTrace, calibrate, diagnose_dynamics, diagnose_with_progress,
     dynamics_reference, generate_dynamics, generate_measured, scripted_trace,
 };
 use locotouch_env::recording::{RecordedFrame, RecordingHeader, RecordingReader, RecordingWriter};
@@ -263,7 +263,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         None => SensorModel::baseline(),
     };
-    let d = diagnose(&trace, &maps, head.rate_hz, &baseline, &config)?;
+    // A progress bar over the diagnosis's stages (calibration, each step of the search, the
+    // timing effects, the final model, the residual).
+    let started = std::time::Instant::now();
+    let bar = indicatif::ProgressBar::new(1);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let d = diagnose_with_progress(
+        &trace,
+        &maps,
+        head.rate_hz,
+        &baseline,
+        &config,
+        &|p: Progress| {
+            bar.set_length(p.total as u64);
+            bar.set_position(p.done as u64);
+            bar.set_message(p.stage);
+        },
+    )?;
+    bar.finish_and_clear();
+    println!(
+        "diagnosed {} frames in {:.1} s",
+        maps.len(),
+        started.elapsed().as_secs_f64()
+    );
 
     println!("{}\n", d.verdict);
     println!(

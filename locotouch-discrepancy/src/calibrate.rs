@@ -74,6 +74,12 @@ pub struct Calibration {
     pub gap_nominal: f64,
     /// Held-out gap of the calibrated model.
     pub gap_calibrated: f64,
+    /// In a diagnosis: the held-out gap of a first calibration (before any effect) that was
+    /// worse than the nominal's and so not used (it absorbed an effect's blur); the search
+    /// then started from the nominal and refitted the calibration after each effect, keeping
+    /// it where it lowered the held-out gap.
+    #[serde(default)]
+    pub rejected_gap: Option<f64>,
 }
 
 /// The fit-half log-likelihood of maps.
@@ -283,6 +289,7 @@ pub(crate) fn report(
         far_from_nominal,
         gap_nominal,
         gap_calibrated,
+        rejected_gap: None,
     }
 }
 

@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::calibrate::{Calibration, CalibrationConfig};
 use super::fit::Agreement;
 use super::sensor::{ForceTimeline, SensorEffect, SensorModel, SensorRenderer, WorldTrace};
+use super::timing::{GainInterval, RowDelayProfile, bootstrap_gain, row_delay_profile};
 use crate::error::{DiscrepancyError, Result};
 
 /// The kinds of sensor effect the library offers (each with its parameter grid).
@@ -275,6 +276,59 @@ pub struct Dropped {
     pub reason: String,
 }
 
+/// An explanation that fits almost as well as the one named, and why it was not taken.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Alternative {
+    /// Its effects, in place of the named ones they compete with.
+    pub effects: Vec<SensorEffect>,
+    /// The named effects it competes with.
+    pub instead_of: Vec<SensorEffect>,
+    /// Held-out gap with it in place of the named effects.
+    pub holdout_gap: f64,
+    /// Held-out gap with the named effects.
+    pub named_holdout_gap: f64,
+    /// Held-out gain of the named explanation over this one (positive: the named disagrees
+    /// less), with its block-bootstrap interval.
+    pub named_gain: GainInterval,
+    /// Why the named explanation was kept.
+    pub reason: String,
+}
+
+/// Two explanations the recording cannot tell apart: against a reference, a threshold that
+/// moved (a readout gain that drifts) and a contact that spread both widen binary
+/// footprints. Reported together, with the range of pairs that fit alike, never as "nothing".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Confounded {
+    /// The explanations that fit alike, each alone: here `threshold_scale` (the threshold
+    /// refitted to the recording, over the reference's) and `contact_spread` (the threshold
+    /// held at the reference's).
+    pub effects: Vec<SensorEffect>,
+    /// Pairs along the ridge between them that fit the held-out data alike (the best's
+    /// held-out gain over each not supported by the block bootstrap): footprint scale over the
+    /// reference's, threshold scale over the reference's, held-out gap.
+    pub ridge: Vec<[f64; 3]>,
+    /// Why they are reported together.
+    pub reason: String,
+}
+
+/// Where a running diagnosis is, for a progress bar: stage `done` of `total` has begun.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    /// What it is doing.
+    pub stage: &'static str,
+    /// Stages begun before this one.
+    pub done: usize,
+    /// Stages in all (the search's steps counted at [`DiagnosisConfig::max_effects`]; it may
+    /// end early and jump).
+    pub total: usize,
+}
+
+impl Progress {
+    fn new(stage: &'static str, done: usize, total: usize) -> Self {
+        Self { stage, done, total }
+    }
+}
+
 /// What the diagnosis found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Diagnosis {
@@ -309,6 +363,17 @@ pub struct Diagnosis {
     pub partial: Vec<Step>,
     /// Effects accepted on the way whose held-out gain did not hold in the final model.
     pub dropped: Vec<Dropped>,
+    /// Explanations that fit almost as well as the named effects, with their held-out gaps
+    /// and why they were not taken (a latency against a latency with a row scan skew).
+    #[serde(default)]
+    pub alternatives: Vec<Alternative>,
+    /// With a timing effect found: the delay each row calls for and the line through them
+    /// (flat for a latency, rising for a row scan skew).
+    #[serde(default)]
+    pub row_delay_profile: Option<RowDelayProfile>,
+    /// Explanations this recording cannot tell apart, reported together.
+    #[serde(default)]
+    pub confounded: Vec<Confounded>,
     /// The residual of the final model (held-out half).
     pub residual_after: Residual,
     /// The residual of the baseline (held-out half).
@@ -325,6 +390,8 @@ struct Data<'a> {
     measured: &'a [TaxelMap],
     fit_frames: Vec<usize>,
     holdout_frames: Vec<usize>,
+    /// The time block of every frame (`DiagnosisConfig::block_s`), for block bootstraps.
+    block_of: Vec<usize>,
     taxels: usize,
     cols: usize,
 }
@@ -395,8 +462,39 @@ impl Data<'_> {
         l0: f64,
         effect: SensorEffect,
         value: f64,
+        timeline: Option<&ForceTimeline>,
     ) -> Result<Rendered> {
-        let maps = render(&model.with(&effect), self.trace)?;
+        let maps = match effect {
+            // A dead line is the current maps with the line read 0 (the threshold stage's
+            // state is the forces', before the dead lines): no replay.
+            SensorEffect::DeadRow { row } if (1..=self.taxels / self.cols).contains(&row) => {
+                let mut maps = current.to_vec();
+                for m in &mut maps {
+                    m.bits_mut()[(row - 1) * self.cols..row * self.cols].fill(false);
+                }
+                maps
+            }
+            SensorEffect::DeadColumn { column } if (1..=self.cols).contains(&column) => {
+                let mut maps = current.to_vec();
+                for m in &mut maps {
+                    for r in m.bits_mut().chunks_mut(self.cols) {
+                        r[column - 1] = false;
+                    }
+                }
+                maps
+            }
+            // A timing candidate reads the current footprint's force timeline (a skew would
+            // replay every frame once per row).
+            _ if is_timing(&effect) && timeline.is_some() => {
+                let tl = timeline.ok_or(DiscrepancyError::InvalidConfig {
+                    name: "timeline",
+                    value: 0.0,
+                    reason: "missing",
+                })?;
+                SensorRenderer::new(model.with(&effect))?.render_noise_free_with(self.trace, tl)?
+            }
+            _ => render(&model.with(&effect), self.trace)?,
+        };
         let lr = 2.0 * (counts(&maps, self.measured, &self.fit_frames).log_likelihood() - l0);
         let mut diff = Vec::new();
         for &k in &self.fit_frames {
@@ -710,6 +808,22 @@ pub fn diagnose(
     baseline: &SensorModel,
     config: &DiagnosisConfig,
 ) -> Result<Diagnosis> {
+    diagnose_with_progress(trace, measured, rate_hz, baseline, config, &|_| {})
+}
+
+/// [`diagnose`], calling `progress` as each stage begins (calibration, each step of the
+/// search, the timing effects, the final model, the residual): for a progress bar.
+pub fn diagnose_with_progress(
+    trace: &WorldTrace,
+    measured: &[TaxelMap],
+    rate_hz: f64,
+    baseline: &SensorModel,
+    config: &DiagnosisConfig,
+    progress: &dyn Fn(Progress),
+) -> Result<Diagnosis> {
+    // Calibration, the search's steps, the timing effects, the final model, the residual.
+    let stages = config.max_effects + 4;
+    progress(Progress::new("calibration", 0, stages));
     let (fit_frames, holdout_frames) = split(trace, measured, config.block_s)?;
     let layout = locotouch_tactile::SensorLayout::go1_back();
     let (rows, cols) = (layout.rows, layout.cols);
@@ -718,6 +832,7 @@ pub fn diagnose(
         measured,
         fit_frames,
         holdout_frames,
+        block_of: super::timing::block_ids(&trace.t_s, config.block_s),
         taxels: rows * cols,
         cols,
     };
@@ -737,6 +852,19 @@ pub fn diagnose(
     };
     let mut model = base_model.clone();
     let mut current = render(&model, trace)?;
+    // A calibration that makes the held-out gap worse is not one (it absorbed an effect's
+    // blur, a latency's say): the search starts from the nominal, and the calibration is
+    // refitted after each effect, kept where it lowers the held-out gap.
+    let mut calibration_rejected_gap = None;
+    if recalibrates {
+        let g = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+        if g >= gap_nominal {
+            calibration_rejected_gap = Some(g);
+            base_model = nominal.clone();
+            model = base_model.clone();
+            current = base_maps.clone();
+        }
+    }
     let calibrated_maps = current.clone();
     let mut effects: Vec<SensorEffect> = Vec::new();
     let mut steps = Vec::new();
@@ -752,10 +880,19 @@ pub fn diagnose(
         })
         .collect();
 
-    for _ in 0..config.max_effects {
+    for step_index in 0..config.max_effects {
+        progress(Progress::new(
+            "search for an effect",
+            1 + step_index,
+            stages,
+        ));
         let l0 = counts(&current, measured, &data.fit_frames).log_likelihood();
         let floor = noise_floor(&model, &current, &data, config.bootstrap.min(20), &mut rng);
         let gap_now = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+        // The current footprint's forces on a timeline, for the timing candidates (the
+        // latency grid's 8 frames plus the skew grid's 6.8 over the rows, beyond what the
+        // model has).
+        let timeline = timeline_of(&model, &data, rows, rate_hz, 8.0 + 0.4 * (rows - 1) as f64)?;
         // Every candidate kind at its best grid value, refined.
         let mut best: Vec<Rendered> = Vec::new();
         let mut all: Vec<(EffectKind, Vec<Rendered>)> = Vec::new();
@@ -774,7 +911,9 @@ pub fn diagnose(
                 .collect();
             let tried = grid
                 .par_iter()
-                .map(|(value, effect)| data.rendered(&model, &current, l0, *effect, *value))
+                .map(|(value, effect)| {
+                    data.rendered(&model, &current, l0, *effect, *value, Some(&timeline))
+                })
                 .collect::<Result<Vec<_>>>()?;
             all.push((kind, tried));
         }
@@ -793,7 +932,7 @@ pub fn diagnose(
             let at_bound = kind.continuous() && (i + 1 == tried.len() || (two_sided && i == 0));
             let mut top = tried.swap_remove(i);
             if kind.continuous() && !at_bound {
-                top = refine(kind, &model, &current, l0, &data, top, &tried)?;
+                top = refine(kind, &model, &current, l0, &data, top, &tried, &timeline)?;
             }
             if at_bound {
                 top.value = f64::NAN; // marks "at a bound of its grid"
@@ -857,111 +996,73 @@ pub fn diagnose(
         // Joint refinement: every accepted continuous parameter again, with the others in
         // place, so that a parameter error of one effect is not absorbed by the next; then the
         // calibration again with the effects in place.
+        // (A skew reads the timeline; the footprint is the one it was made with unless the
+        // effect changed it, and then it replays.)
+        let with_skew = effects.iter().any(is_skew);
         for i in 0..effects.len() {
-            refine_accepted(&base_model, &mut effects, i, &data, None)?;
-        }
-        if recalibrates {
-            recalibrate(&mut base_model, &effects, &nominal, &data, config)?;
+            refine_accepted(
+                &base_model,
+                &mut effects,
+                i,
+                &data,
+                with_skew.then_some(&timeline),
+            )?;
         }
         model = base_model.with_all(&effects);
         current = render(&model, trace)?;
+        if recalibrates
+            && let Some((b, maps)) =
+                gated_recalibrate(&base_model, &effects, &nominal, &current, &data, config)?
+        {
+            base_model = b;
+            model = base_model.with_all(&effects);
+            current = maps;
+        }
         if let Some(last) = steps.last_mut() {
             last.effect = effects[effects.len() - 1];
             last.holdout_gap_after = mean(&frame_gaps(&current, measured, &data.holdout_frames));
         }
     }
 
-    // A latency and a row scan skew both delay the rows where the object lies: a skew of s
-    // looks like a latency of s (r - 1) over the rows r of the contact. The greedy search
-    // takes whichever scores first and, on top of a latency, every skew adds delay twice. So
-    // a found latency is tried against a skew that takes over its mean delay (the latency
-    // reduced by s (r - 1) at the contact's mean row, refined), and the pair is kept when it
-    // beats the latency alone on the fit half by the chi^2 0.1 % point and on held-out data.
+    // A latency and a row scan skew both delay the rows where the object lies and fit a
+    // contact a few rows wide almost equally well; the greedy search takes whichever scores
+    // first, and a skew beside a latency takes part of it. What only one predicts decides:
+    // the rows' own delays, flat for a latency, rising with the row for a skew. The found
+    // timing effects are replaced by the two hypotheses, each refitted with the others in
+    // place; the richer one (latency + skew) is kept only when the rows' delays rise beyond
+    // chance, it beats the latency alone on the fit half by the chi^2 0.1 % point, and its
+    // held-out gain over it holds across a block bootstrap. The other is reported beside.
+    let mut row_delay_profile = None;
+    let mut alternatives = Vec::new();
+    progress(Progress::new(
+        "timing effects",
+        config.max_effects + 1,
+        stages,
+    ));
     if library.contains(&EffectKind::RowScanSkew)
-        && !effects
-            .iter()
-            .any(|e| matches!(e, SensorEffect::RowScanSkew { .. }))
-        && let Some(li) = effects
-            .iter()
-            .position(|e| matches!(e, SensorEffect::Latency { .. }))
-        && let SensorEffect::Latency { seconds: lat } = effects[li]
+        && library.contains(&EffectKind::Latency)
+        && effects.iter().any(is_timing)
     {
-        let (mut rows_sum, mut rows_n) = (0.0f64, 0.0f64);
-        for &k in &data.fit_frames {
-            for (t, b) in current[k].bits().iter().enumerate() {
-                if *b {
-                    rows_sum += (t / cols) as f64;
-                    rows_n += 1.0;
-                }
-            }
-        }
-        let mean_row0 = if rows_n > 0.0 { rows_sum / rows_n } else { 0.0 };
-        let l_now = counts(&current, measured, &data.fit_frames).log_likelihood();
-        // The pairs' parameters are refitted on a force timeline of the current footprint
-        // (every read time of every latency and skew an interpolation, not a replay: a skew
-        // replays each frame once per row); each refitted pair is then rendered exactly, and
-        // the comparison and the verdict use the exact maps. The skews are tried in parallel
-        // and compared in grid order (the first best wins).
-        let skews = EffectKind::RowScanSkew.grid(&model, rows, cols, rate_hz);
-        let max_skew = skews.iter().map(|&(x, _)| x).fold(0.0f64, f64::max);
-        // Refits scale each parameter by at most 1.25 a pass, two passes; reads beyond the
-        // lead replay.
-        let lead_s = 1.25f64.powi(2) * (lat + (rows - 1) as f64 * max_skew) + 1.0 / rate_hz;
-        let timeline = SensorRenderer::new(model.clone())?.timeline(
-            trace,
-            lead_s,
-            TIMELINE_STEP_FRAMES / rate_hz,
-        )?;
-        let trials = skews
-            .par_iter()
-            .filter_map(|&(_, skew)| match skew {
-                SensorEffect::RowScanSkew { seconds_per_row } => Some((skew, seconds_per_row)),
-                _ => None,
-            })
-            .map(|(skew, seconds_per_row)| {
-                let mut trial = effects.clone();
-                let rest = (lat - seconds_per_row * mean_row0).max(0.0);
-                trial[li] = SensorEffect::Latency {
-                    seconds: rest.max(1e-4),
-                };
-                trial.push(skew);
-                for _ in 0..2 {
-                    for j in 0..trial.len() {
-                        refine_accepted(&base_model, &mut trial, j, &data, Some(&timeline))?;
-                    }
-                }
-                let maps = render(&base_model.with_all(&trial), trace)?;
-                let l = counts(&maps, measured, &data.fit_frames).log_likelihood();
-                Ok((l, trial, maps))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        let mut best: Option<(f64, Vec<SensorEffect>, Vec<TaxelMap>)> = None;
-        for (l, trial, maps) in trials {
-            if best.as_ref().is_none_or(|b| l > b.0) {
-                best = Some((l, trial, maps));
-            }
-        }
-        if let Some((l, trial, maps)) = best {
-            let (gain, se) = paired_gain(&current, &maps, &data);
-            if 2.0 * (l - l_now) > CHI2_1_P001 && gain > 2.0 * se {
-                let before = mean(&frame_gaps(&current, measured, &data.holdout_frames));
-                let skew = trial[trial.len() - 1];
-                effects = trial;
-                for (st, e) in steps.iter_mut().zip(&effects) {
-                    st.effect = *e;
-                }
-                steps.push(Step {
-                    effect: skew,
-                    lr: 2.0 * (l - l_now),
-                    critical_lr: CHI2_1_P001,
-                    holdout_gap_before: before,
-                    holdout_gap_after: mean(&frame_gaps(&maps, measured, &data.holdout_frames)),
-                });
-                model = base_model.with_all(&effects);
-                current = maps;
-            }
+        let decided = decide_timing(&base_model, &effects, &steps, &data, rows, rate_hz, config)?;
+        effects = decided.effects;
+        steps = decided.steps;
+        model = base_model.with_all(&effects);
+        current = decided.maps;
+        row_delay_profile = Some(decided.profile);
+        alternatives = decided.alternatives;
+        // The calibration again with the timing decided (a calibration fitted while a timing
+        // effect was missing or wrong absorbed its blur), kept where it lowers the held-out
+        // gap.
+        if recalibrates
+            && let Some((b, maps)) =
+                gated_recalibrate(&base_model, &effects, &nominal, &current, &data, config)?
+        {
+            base_model = b;
+            model = base_model.with_all(&effects);
+            current = maps;
         }
     }
+    progress(Progress::new("final model", config.max_effects + 2, stages));
 
     // The final model keeps every effect whose held-out paired gain holds in it: each effect
     // is removed in turn (the others and the calibration in place) and kept when the held-out
@@ -982,8 +1083,20 @@ pub fn diagnose(
                 // what a skew or a hysteresis had taken; each pass searches +-20 %).
                 let mut base = base_model.clone();
                 for pass in 0..3 {
+                    // A skew among the others reads a timeline of the pass's footprint.
+                    let timeline = if others.iter().any(is_skew) {
+                        Some(timeline_of(
+                            &base.with_all(&others),
+                            &data,
+                            rows,
+                            rate_hz,
+                            2.0,
+                        )?)
+                    } else {
+                        None
+                    };
                     for j in 0..others.len() {
-                        refine_accepted(&base, &mut others, j, &data, None)?;
+                        refine_accepted(&base, &mut others, j, &data, timeline.as_ref())?;
                     }
                     if recalibrates && pass < 2 {
                         recalibrate(&mut base, &others, &nominal, &data, config)?;
@@ -1025,6 +1138,39 @@ pub fn diagnose(
         current = render(&model, trace)?;
     }
 
+    // Against a reference, a threshold refitted far from the reference's may be a wider (or
+    // narrower) contact in disguise: the ridge between them is measured, and the two are
+    // named apart where the held-out data can tell them apart, reported together where not.
+    let mut confounded = Vec::new();
+    if config.refit_threshold
+        && !config.calibrate
+        && library.contains(&EffectKind::ContactSpread)
+        && !effects
+            .iter()
+            .any(|e| matches!(e, SensorEffect::ContactSpread { .. }))
+    {
+        match threshold_or_spread(&base_model, &effects, &nominal, &current, &data, config)? {
+            Some(ThresholdOrSpread::Spread { effect, maps }) => {
+                let before = mean(&frame_gaps(&current, measured, &data.holdout_frames));
+                base_model.threshold_n = nominal.threshold_n;
+                effects.push(effect);
+                model = base_model.with_all(&effects);
+                let l_before = counts(&current, measured, &data.fit_frames).log_likelihood();
+                let l_after = counts(&maps, measured, &data.fit_frames).log_likelihood();
+                steps.push(Step {
+                    effect,
+                    lr: 2.0 * (l_after - l_before),
+                    critical_lr: CHI2_1_P001,
+                    holdout_gap_before: before,
+                    holdout_gap_after: mean(&frame_gaps(&maps, measured, &data.holdout_frames)),
+                });
+                current = maps;
+            }
+            Some(ThresholdOrSpread::Confounded(c)) => confounded.push(c),
+            None => {}
+        }
+    }
+    progress(Progress::new("residual", config.max_effects + 3, stages));
     // What is left: a flip rate, structure, a model-form floor, or nothing. The contact's
     // edge (where a contact model of another form disagrees) is judged apart: its excess over
     // the flips is the model-form floor; the readings away from it decide whether structure
@@ -1111,13 +1257,15 @@ pub fn diagnose(
             measured,
             &data.holdout_frames,
         ));
-        super::calibrate::report(
+        let mut c = super::calibrate::report(
             cal_model,
             &nominal,
             gap_nominal,
             gap_cal,
             &config.calibration,
-        )
+        );
+        c.rejected_gap = calibration_rejected_gap;
+        c
     });
     let verdict = verdict_text(
         &effects,
@@ -1130,6 +1278,9 @@ pub fn diagnose(
         &partial,
         &residual_after,
         calibration.as_ref(),
+        &alternatives,
+        row_delay_profile.as_ref(),
+        &confounded,
     );
     Ok(Diagnosis {
         gap_before,
@@ -1146,12 +1297,461 @@ pub fn diagnose(
             .into_iter()
             .map(|(step, reason)| Dropped { step, reason })
             .collect(),
+        alternatives,
+        row_delay_profile,
+        confounded,
         residual_after,
         residual_before,
         calibration,
         model,
         verdict,
     })
+}
+
+/// How many standard errors the held-out rows' delay slope must rise for a row scan skew to
+/// be kept beside a latency (the slope's block-bootstrap error). On the independent skins'
+/// recordings without a skew the slope stayed within 2.1 of them (a misfit contact leaves a
+/// small row-to-row bias).
+const SLOPE_Z: f64 = 3.0;
+
+/// Whether an effect is a row scan skew.
+fn is_skew(e: &SensorEffect) -> bool {
+    matches!(e, SensorEffect::RowScanSkew { .. })
+}
+
+/// A force timeline of `model`'s footprint over the recording, reaching back 1.6 times the
+/// model's own delay at the last row plus `extra_frames` (a whole number of frames, so that
+/// frames fall on its nodes).
+fn timeline_of(
+    model: &SensorModel,
+    data: &Data,
+    rows: usize,
+    rate_hz: f64,
+    extra_frames: f64,
+) -> Result<ForceTimeline> {
+    let frame = 1.0 / rate_hz;
+    let own = model.latency_s + model.row_scan_skew_s_per_row * rows.saturating_sub(1) as f64;
+    let lead = ((1.6 * own / frame + extra_frames + 1.0).ceil()) * frame;
+    SensorRenderer::new(model.clone())?.timeline(data.trace, lead, TIMELINE_STEP_FRAMES * frame)
+}
+
+/// Whether an effect is a timing effect (latency or row scan skew).
+fn is_timing(e: &SensorEffect) -> bool {
+    matches!(
+        e,
+        SensorEffect::Latency { .. } | SensorEffect::RowScanSkew { .. }
+    )
+}
+
+/// The timing effects decided: the effects with them in place, the steps parallel to them,
+/// the exact maps, the rows' delay profile and the alternative not taken.
+struct TimingDecision {
+    effects: Vec<SensorEffect>,
+    steps: Vec<Step>,
+    maps: Vec<TaxelMap>,
+    profile: RowDelayProfile,
+    alternatives: Vec<Alternative>,
+}
+
+/// Replaces the timing effects among `effects` by a latency alone or a latency with a row
+/// scan skew, whichever the recording supports (see the call site), each refitted jointly
+/// with the other effects on a force timeline and judged on exact renders.
+fn decide_timing(
+    base: &SensorModel,
+    effects: &[SensorEffect],
+    steps: &[Step],
+    data: &Data,
+    rows: usize,
+    rate_hz: f64,
+    config: &DiagnosisConfig,
+) -> Result<TimingDecision> {
+    let frame = 1.0 / rate_hz;
+    let (mut rest, mut rest_steps) = (Vec::new(), Vec::new());
+    let (mut found_lat, mut found_skew, mut critical) = (None, None, CHI2_1_P001);
+    for (e, st) in effects.iter().zip(steps) {
+        match *e {
+            SensorEffect::Latency { seconds } => found_lat = Some(seconds),
+            SensorEffect::RowScanSkew { seconds_per_row } => found_skew = Some(seconds_per_row),
+            _ => {
+                rest.push(*e);
+                rest_steps.push(st.clone());
+                continue;
+            }
+        }
+        if st.critical_lr.is_finite() {
+            critical = critical.max(st.critical_lr);
+        }
+    }
+    let last_row = rows.saturating_sub(1) as f64;
+    let found_max = found_lat.unwrap_or(0.0) + found_skew.unwrap_or(0.0) * last_row;
+    // The delays tried per row: up to the latency grid's top (8 frames) or 1.5 times the found
+    // delay of the last row, in quarter frames.
+    let max_delay = (8.0 * frame).max(1.5 * found_max);
+    // The refits scale each parameter by at most 1.25 a pass, two passes: the timeline reaches
+    // that far back (a whole number of frames, so that frames fall on its nodes).
+    let lead = ((1.6 * max_delay + frame) / frame).ceil() * frame;
+    let plain = base.with_all(&rest);
+    let timeline = SensorRenderer::new(plain.clone())?.timeline(
+        data.trace,
+        lead,
+        TIMELINE_STEP_FRAMES * frame,
+    )?;
+    // The rows' delays on the fit half give the hypotheses' starting values; on the held-out
+    // half they are the test (a skew must show its slope on data it was not fitted to).
+    let profile_on = |frames: &[usize]| {
+        row_delay_profile(
+            &plain,
+            &timeline,
+            data.trace,
+            data.measured,
+            frames,
+            &data.block_of,
+            max_delay,
+            0.25 * frame,
+            200,
+            config.seed,
+        )
+    };
+    let (profile, held_out_profile) = (
+        profile_on(&data.fit_frames)?,
+        profile_on(&data.holdout_frames)?,
+    );
+    let fit_ll = |m: &[TaxelMap]| counts(m, data.measured, &data.fit_frames).log_likelihood();
+    let with_timing = |lat: f64, skew: Option<f64>| -> Vec<SensorEffect> {
+        let mut e = rest.clone();
+        e.push(SensorEffect::Latency {
+            seconds: lat.max(1e-4),
+        });
+        if let Some(s) = skew {
+            e.push(SensorEffect::RowScanSkew {
+                seconds_per_row: s.max(0.02 * frame),
+            });
+        }
+        e
+    };
+    // Starts: the profile's, and the greedy search's own where it had that hypothesis.
+    let mut mean_row = 0.0;
+    let used: Vec<(usize, f64)> = profile
+        .delay_s
+        .iter()
+        .enumerate()
+        .filter_map(|(r, d)| d.map(|_| (r, 1.0)))
+        .collect();
+    if !used.is_empty() {
+        mean_row = used.iter().map(|u| u.0 as f64).sum::<f64>() / used.len() as f64;
+    }
+    let mut lat_starts = vec![profile.common_delay_s];
+    let mut pair_starts = vec![(profile.intercept_s, profile.slope_s_per_row)];
+    match (found_lat, found_skew) {
+        (Some(l), None) => lat_starts.push(l),
+        (l, Some(s)) => {
+            pair_starts.push((l.unwrap_or(0.0), s));
+            lat_starts.push(l.unwrap_or(0.0) + s * mean_row);
+        }
+        (None, None) => {}
+    }
+    let trials: Vec<(bool, Vec<SensorEffect>)> = lat_starts
+        .iter()
+        .map(|&l| (false, with_timing(l, None)))
+        .chain(
+            pair_starts
+                .iter()
+                .map(|&(l, s)| (true, with_timing(l, Some(s)))),
+        )
+        .collect();
+    let refitted = trials
+        .into_par_iter()
+        .map(|(pair, mut trial)| {
+            for _ in 0..2 {
+                for j in 0..trial.len() {
+                    refine_accepted(base, &mut trial, j, data, Some(&timeline))?;
+                }
+            }
+            let maps = SensorRenderer::new(base.with_all(&trial))?
+                .render_noise_free_with(data.trace, &timeline)?;
+            Ok((pair, fit_ll(&maps), trial))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let best_of = |pair: bool| {
+        refitted
+            .iter()
+            .filter(|r| r.0 == pair)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|r| r.2.clone())
+            .unwrap_or_else(|| with_timing(profile.common_delay_s, pair.then_some(0.0)))
+    };
+    let (lat_effects, pair_effects) = (best_of(false), best_of(true));
+    // Exact renders decide.
+    let (maps_plain, maps_lat, maps_pair) = (
+        render(&plain, data.trace)?,
+        render(&base.with_all(&lat_effects), data.trace)?,
+        render(&base.with_all(&pair_effects), data.trace)?,
+    );
+    let (l_plain, l_lat, l_pair) = (fit_ll(&maps_plain), fit_ll(&maps_lat), fit_ll(&maps_pair));
+    let gaps = |m: &[TaxelMap]| frame_gaps(m, data.measured, &data.holdout_frames);
+    let (g_plain, g_lat, g_pair) = (gaps(&maps_plain), gaps(&maps_lat), gaps(&maps_pair));
+    let blocks: Vec<usize> = data
+        .holdout_frames
+        .iter()
+        .map(|&k| data.block_of[k])
+        .collect();
+    let gain = bootstrap_gain(&g_lat, &g_pair, &blocks, 1000, config.seed);
+    let lr_pair = 2.0 * (l_pair - l_lat);
+    let rises = held_out_profile.rises(SLOPE_Z);
+    let pair_wins = rises && lr_pair > CHI2_1_P001 && gain.mean > 0.0;
+    let profile = held_out_profile;
+    let ms = |x: f64| 1e3 * x;
+    let timing_of = |e: &[SensorEffect]| -> Vec<SensorEffect> {
+        e.iter().filter(|x| is_timing(x)).copied().collect()
+    };
+    let (lat_t, pair_t) = (timing_of(&lat_effects), timing_of(&pair_effects));
+    let mut steps_out = rest_steps;
+    steps_out.push(Step {
+        effect: lat_effects[lat_effects.len() - 1],
+        lr: 2.0 * (l_lat - l_plain),
+        critical_lr: critical,
+        holdout_gap_before: mean(&g_plain),
+        holdout_gap_after: mean(&g_lat),
+    });
+    let alternative = if pair_wins {
+        // The pair's latency is its own (refitted with the skew).
+        let n = steps_out.len();
+        steps_out[n - 1].effect = pair_effects[pair_effects.len() - 2];
+        steps_out.push(Step {
+            effect: pair_effects[pair_effects.len() - 1],
+            lr: lr_pair,
+            critical_lr: CHI2_1_P001,
+            holdout_gap_before: mean(&g_lat),
+            holdout_gap_after: mean(&g_pair),
+        });
+        Alternative {
+            effects: lat_t,
+            instead_of: pair_t,
+            holdout_gap: mean(&g_lat),
+            named_holdout_gap: mean(&g_pair),
+            named_gain: gain,
+            reason: format!(
+                "the held-out rows' own delays rise by {:.2} +- {:.2} ms per row (z {:.1} > {SLOPE_Z}), which only a skew predicts; the pair's held-out gain over the latency alone is {:.4} % (block bootstrap, 90 %: {:.4} .. {:.4} %)",
+                ms(profile.slope_s_per_row),
+                ms(profile.slope_se_s_per_row),
+                profile.slope_z(),
+                100.0 * gain.mean,
+                100.0 * gain.low,
+                100.0 * gain.high
+            ),
+        }
+    } else {
+        let reason = if !rises {
+            format!(
+                "the held-out rows' own delays do not rise with the row ({:+.2} +- {:.2} ms per row over {} rows; a skew's signature is a slope, a latency's a flat line; a skew above {:.2} ms/row would show), so the simpler latency is kept",
+                ms(profile.slope_s_per_row),
+                ms(profile.slope_se_s_per_row),
+                profile.rows_used,
+                ms(SLOPE_Z * profile.slope_se_s_per_row)
+            )
+        } else if lr_pair <= CHI2_1_P001 {
+            format!(
+                "it fits the fit half no better than the latency alone (likelihood ratio {lr_pair:.1} <= {CHI2_1_P001})"
+            )
+        } else {
+            format!(
+                "it does not lower the held-out gap: gain over the latency alone {:.4} % (block bootstrap, 90 %: {:.4} .. {:.4} %)",
+                100.0 * gain.mean,
+                100.0 * gain.low,
+                100.0 * gain.high
+            )
+        };
+        Alternative {
+            effects: pair_t,
+            instead_of: lat_t,
+            holdout_gap: mean(&g_pair),
+            named_holdout_gap: mean(&g_lat),
+            named_gain: GainInterval {
+                mean: -gain.mean,
+                low: -gain.high,
+                high: -gain.low,
+            },
+            reason,
+        }
+    };
+    let (effects_out, maps) = if pair_wins {
+        (pair_effects, maps_pair)
+    } else {
+        (lat_effects, maps_lat)
+    };
+    Ok(TimingDecision {
+        effects: effects_out,
+        steps: steps_out,
+        maps,
+        profile,
+        alternatives: vec![alternative],
+    })
+}
+
+/// The calibration refitted with `effects` in place, and its exact maps, when it lowers the
+/// held-out gap below that of `current` (the maps of `base` with `effects`); `None` keeps
+/// `base`.
+fn gated_recalibrate(
+    base: &SensorModel,
+    effects: &[SensorEffect],
+    nominal: &SensorModel,
+    current: &[TaxelMap],
+    data: &Data,
+    config: &DiagnosisConfig,
+) -> Result<Option<(SensorModel, Vec<TaxelMap>)>> {
+    let mut b = base.clone();
+    recalibrate(&mut b, effects, nominal, data, config)?;
+    if b == *base {
+        return Ok(None);
+    }
+    let maps = render(&b.with_all(effects), data.trace)?;
+    let gap = |m: &[TaxelMap]| mean(&frame_gaps(m, data.measured, &data.holdout_frames));
+    Ok((gap(&maps) < gap(current)).then_some((b, maps)))
+}
+
+/// What [`threshold_or_spread`] found.
+enum ThresholdOrSpread {
+    /// The spread explains the recording better than the refitted threshold: the effect, and
+    /// the maps with the threshold back at the reference's.
+    Spread {
+        effect: SensorEffect,
+        maps: Vec<TaxelMap>,
+    },
+    /// Both fit alike.
+    Confounded(Confounded),
+}
+
+/// Against a reference (`refit_threshold` without `calibrate`): when the refitted threshold
+/// of `base` is outside the nominal band of the reference's (`nominal`), the footprint is
+/// scanned from the reference's towards the side that widens (a lower threshold) or narrows
+/// (a higher one) the footprint, the threshold profiled at each; the held-out gaps along that
+/// ridge say whether the threshold alone, the spread alone (threshold at the reference's), or
+/// both alike explain the recording.
+fn threshold_or_spread(
+    base: &SensorModel,
+    effects: &[SensorEffect],
+    nominal: &SensorModel,
+    current: &[TaxelMap],
+    data: &Data,
+    config: &DiagnosisConfig,
+) -> Result<Option<ThresholdOrSpread>> {
+    let th_scale = base.threshold_n / nominal.threshold_n.max(1e-12);
+    let [lo, hi] = config.calibration.nominal_band;
+    if (lo..=hi).contains(&th_scale) || !th_scale.is_finite() {
+        return Ok(None);
+    }
+    let widen = th_scale < 1.0;
+    let scales: Vec<f64> = (0..=16)
+        .map(|k| {
+            let step = 0.05 * f64::from(k);
+            if widen {
+                1.0 + step
+            } else {
+                1.0 / (1.0 + step)
+            }
+        })
+        .collect();
+    // Thresholds from the refitted one to the reference's (and a little beyond each).
+    let (t_a, t_b) = (
+        base.threshold_n.min(nominal.threshold_n) / 1.3,
+        base.threshold_n.max(nominal.threshold_n) * 1.3,
+    );
+    let thresholds: Vec<f64> = (0..=32)
+        .map(|i| t_a * (t_b / t_a).powf(f64::from(i) / 32.0))
+        .chain([base.threshold_n, nominal.threshold_n])
+        .collect();
+    let gaps = |m: &[TaxelMap]| frame_gaps(m, data.measured, &data.holdout_frames);
+    // Per footprint scale: the profiled threshold's maps, and the maps at the reference's.
+    let points = scales
+        .par_iter()
+        .map(|&s| {
+            let mut m = base.with_all(effects);
+            m.footprint_x_m = nominal.footprint_x_m * s;
+            m.footprint_y_m = nominal.footprint_y_m * s;
+            let mut renderer = SensorRenderer::new(m)?;
+            let forces = renderer.render_forces(data.trace)?;
+            let mut best: Option<(f64, f64, Vec<TaxelMap>)> = None;
+            for &th in &thresholds {
+                let maps = renderer.maps_from_forces(&forces, th)?;
+                let l = counts(&maps, data.measured, &data.fit_frames).log_likelihood();
+                if best.as_ref().is_none_or(|b| l > b.1) {
+                    best = Some((th, l, maps));
+                }
+            }
+            let pinned = renderer.maps_from_forces(&forces, nominal.threshold_n)?;
+            Ok((s, best, pinned))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    // (footprint scale, threshold, held-out gaps, maps) of every profiled and pinned point.
+    let mut all: Vec<(f64, f64, Vec<f64>, Vec<TaxelMap>)> = Vec::new();
+    for (s, best, pinned) in points {
+        if let Some((th, _, maps)) = best {
+            all.push((s, th, gaps(&maps), maps));
+        }
+        all.push((s, nominal.threshold_n, gaps(&pinned), pinned));
+    }
+    let blocks: Vec<usize> = data
+        .holdout_frames
+        .iter()
+        .map(|&k| data.block_of[k])
+        .collect();
+    let g_current = gaps(current);
+    let Some(best_i) = (0..all.len()).min_by(|&a, &b| mean(&all[a].2).total_cmp(&mean(&all[b].2)))
+    else {
+        return Ok(None);
+    };
+    // A point fits alike when the best's held-out gain over it is not supported.
+    let alike =
+        |g: &[f64]| bootstrap_gain(g, &all[best_i].2, &blocks, 1000, config.seed).low <= 0.0;
+    let pinned: Vec<usize> = (0..all.len())
+        .filter(|&i| all[i].1 == nominal.threshold_n && all[i].0 != 1.0)
+        .collect();
+    let Some(spread_i) = pinned
+        .iter()
+        .copied()
+        .min_by(|&a, &b| mean(&all[a].2).total_cmp(&mean(&all[b].2)))
+    else {
+        return Ok(None);
+    };
+    let (threshold_alike, spread_alike) = (alike(&g_current), alike(&all[spread_i].2));
+    let spread_effect = SensorEffect::ContactSpread {
+        footprint_x_m: nominal.footprint_x_m * all[spread_i].0,
+        footprint_y_m: nominal.footprint_y_m * all[spread_i].0,
+    };
+    if spread_alike && !threshold_alike {
+        let maps = all.swap_remove(spread_i).3;
+        return Ok(Some(ThresholdOrSpread::Spread {
+            effect: spread_effect,
+            maps,
+        }));
+    }
+    if !(spread_alike && threshold_alike) {
+        return Ok(None);
+    }
+    let ridge: Vec<[f64; 3]> = all
+        .iter()
+        .filter(|p| alike(&p.2))
+        .map(|p| [p.0, p.1 / nominal.threshold_n, mean(&p.2)])
+        .collect();
+    let (s_lo, s_hi) = ridge.iter().fold((f64::INFINITY, 0.0f64), |a, p| {
+        (a.0.min(p[0]), a.1.max(p[0]))
+    });
+    let (t_lo, t_hi) = ridge.iter().fold((f64::INFINITY, 0.0f64), |a, p| {
+        (a.0.min(p[1]), a.1.max(p[1]))
+    });
+    Ok(Some(ThresholdOrSpread::Confounded(Confounded {
+        effects: vec![
+            SensorEffect::ThresholdScale { factor: th_scale },
+            spread_effect,
+        ],
+        reason: format!(
+            "a threshold {th_scale:.2} x the reference's with its footprint, or its threshold with a footprint {:.2} x: held-out {:.2} % and {:.2} %; footprints {s_lo:.2}-{s_hi:.2} x with thresholds {t_lo:.2}-{t_hi:.2} x fit alike; a recording with a lighter or heavier object tells them apart (a threshold acts in proportion to the load, a spread does not)",
+            all[spread_i].0,
+            100.0 * mean(&g_current),
+            100.0 * mean(&all[spread_i].2),
+        ),
+        ridge,
+    })))
 }
 
 /// Mean and standard deviation of the held-out gap that `model`'s flips alone give.
@@ -1241,12 +1841,13 @@ fn bootstrap_critical(
     (quantile * 1.2 + 2.0).max(CHI2_1_P001)
 }
 
-/// Node spacing of the force timeline the latency-versus-skew refits read, in frames: the
-/// skew grid's step (a twentieth of a frame per row), so the grid's read times fall on nodes.
-const TIMELINE_STEP_FRAMES: f64 = 0.05;
+/// Node spacing of the force timeline the timing decision reads, in frames: the rows' delay
+/// profile's step (a quarter frame), so that its read times fall on nodes (exact there); the
+/// refits between them interpolate, and the hypotheses are then judged on exact renders.
+const TIMELINE_STEP_FRAMES: f64 = 0.25;
 
 /// The 0.1 % upper point of chi^2 with one degree of freedom.
-const CHI2_1_P001: f64 = 10.83;
+pub(crate) const CHI2_1_P001: f64 = 10.83;
 
 /// The effect with its continuous parameter multiplied by `s` (`None` for discrete effects).
 fn scaled(e: &SensorEffect, s: f64) -> Option<SensorEffect> {
@@ -1336,6 +1937,7 @@ fn refine_accepted(
 
 /// Local refinement of a continuous parameter between its grid neighbours (golden section on
 /// the likelihood ratio).
+#[allow(clippy::too_many_arguments)] // one call site; the search's state
 fn refine(
     kind: EffectKind,
     model: &SensorModel,
@@ -1344,6 +1946,7 @@ fn refine(
     data: &Data,
     top: Rendered,
     others: &[Rendered],
+    timeline: &ForceTimeline,
 ) -> Result<Rendered> {
     let below = others
         .iter()
@@ -1363,7 +1966,7 @@ fn refine(
     for _ in 0..4 {
         for x in [0.5 * (lo + best.value), 0.5 * (best.value + hi)] {
             if let Some(effect) = kind.at(x, model) {
-                let r = data.rendered(model, current, l0, effect, x)?;
+                let r = data.rendered(model, current, l0, effect, x, Some(timeline))?;
                 if r.lr > best.lr {
                     best = r;
                 }
@@ -1388,9 +1991,19 @@ fn verdict_text(
     partial: &[Step],
     residual: &Residual,
     calibration: Option<&Calibration>,
+    alternatives: &[Alternative],
+    profile: Option<&RowDelayProfile>,
+    confounded: &[Confounded],
 ) -> String {
     let pct = |x: f64| format!("{:.2} %", 100.0 * x);
     let mut s = String::new();
+    if let Some(g) = calibration.and_then(|c| c.rejected_gap) {
+        s.push_str(&format!(
+            "A calibration before any effect made the held-out gap worse ({} against the nominal's {}): the search started from the nominal and refitted it after the effects. ",
+            pct(g),
+            pct(calibration.map_or(0.0, |c| c.gap_nominal)),
+        ));
+    }
     if let Some(c) = calibration {
         s.push_str(&format!(
             "Calibration: footprint {:.1} x {:.1} mm ({:.2} x {:.2} of the nominal), threshold {:.3} N ({:.2} x); held-out {} -> {}.",
@@ -1487,5 +2100,109 @@ fn verdict_text(
             ));
         }
     }
+    if let Some(p) = profile {
+        s.push_str(&format!(
+            " The held-out rows' own delays: {:.1} ms at row 1, {:+.2} +- {:.2} ms per row over {} rows (one delay for all: {:.1} +- {:.1} ms; detectable here: a skew above {:.2} ms/row).",
+            1e3 * p.intercept_s,
+            1e3 * p.slope_s_per_row,
+            1e3 * p.slope_se_s_per_row,
+            p.rows_used,
+            1e3 * p.common_delay_s,
+            1e3 * p.common_delay_se_s,
+            1e3 * SLOPE_Z * p.slope_se_s_per_row
+        ));
+    }
+    for c in confounded {
+        let names: Vec<String> = c.effects.iter().map(effect_text).collect();
+        s.push_str(&format!(
+            " Confounded, not nothing: {} explain this recording alike ({}).",
+            names.join(" or "),
+            c.reason
+        ));
+    }
+    for a in alternatives {
+        let names: Vec<String> = a.effects.iter().map(effect_text).collect();
+        s.push_str(&format!(
+            " Close alternative: {} fits almost as well (held-out {} against {}); {}.",
+            names.join(" + "),
+            pct(a.holdout_gap),
+            pct(a.named_holdout_gap),
+            a.reason
+        ));
+    }
     s
+}
+
+/// An effect in a few words with its parameter in the units people read (`latency 35.0 ms`).
+pub(crate) fn effect_text(e: &SensorEffect) -> String {
+    match *e {
+        SensorEffect::Latency { seconds } => format!("latency {:.1} ms", 1e3 * seconds),
+        SensorEffect::RowScanSkew { seconds_per_row } => {
+            format!("row scan skew {:.2} ms/row", 1e3 * seconds_per_row)
+        }
+        SensorEffect::ContactSpread {
+            footprint_x_m,
+            footprint_y_m,
+        } => format!(
+            "contact spread {:.1} x {:.1} mm",
+            1e3 * footprint_x_m,
+            1e3 * footprint_y_m
+        ),
+        SensorEffect::DeadRow { row } => format!("dead row {row}"),
+        SensorEffect::DeadColumn { column } => format!("dead column {column}"),
+        SensorEffect::RandomFlips { rate } => format!("random flips {:.2} %", 100.0 * rate),
+        SensorEffect::ThresholdScale { factor } => format!("threshold x {factor:.2}"),
+        SensorEffect::Crosstalk { fraction } => format!("crosstalk {fraction:.3}"),
+        SensorEffect::Hysteresis { fraction } => format!("hysteresis {fraction:.2}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{generate_measured, scripted_trace};
+    use locotouch_tactile::ObjectShape;
+
+    #[test]
+    fn a_dead_line_candidate_without_a_replay_is_the_replay_to_the_bit() {
+        let shape = ObjectShape::Cylinder {
+            radius_m: 0.05,
+            length_m: 0.3,
+        };
+        let trace = scripted_trace(shape, 1.0, 3.0, 100.0, 4).unwrap();
+        let model = SensorModel {
+            hysteresis: 0.2,
+            crosstalk: 0.02,
+            latency_s: 0.013,
+            ..SensorModel::baseline()
+        };
+        let measured: Vec<TaxelMap> = generate_measured(&model, &trace, 5)
+            .unwrap()
+            .into_iter()
+            .map(|f| f.taxels)
+            .collect();
+        let (fit_frames, holdout_frames) = split(&trace, &measured, 1.0).unwrap();
+        let data = Data {
+            trace: &trace,
+            measured: &measured,
+            fit_frames,
+            holdout_frames,
+            block_of: crate::timing::block_ids(&trace.t_s, 1.0),
+            taxels: 17 * 13,
+            cols: 13,
+        };
+        let current = render(&model, &trace).unwrap();
+        let l0 = counts(&current, &measured, &data.fit_frames).log_likelihood();
+        for effect in [
+            SensorEffect::DeadRow { row: 9 },
+            SensorEffect::DeadColumn { column: 6 },
+        ] {
+            let fast = data
+                .rendered(&model, &current, l0, effect, 0.0, None)
+                .unwrap();
+            let replay = render(&model.with(&effect), &trace).unwrap();
+            assert_eq!(fast.maps, replay, "{effect:?}");
+            assert!(fast.maps.iter().map(TaxelMap::count_active).sum::<usize>() > 0);
+        }
+    }
 }

@@ -93,10 +93,12 @@ mod fit;
 #[cfg(feature = "dynamics")]
 mod odometry;
 mod sensor;
+mod timing;
 
 pub use calibrate::{Calibration, CalibrationConfig, calibrate};
 pub use diagnose::{
-    Diagnosis, DiagnosisConfig, Dropped, EffectKind, Rejected, Residual, Step, diagnose,
+    Alternative, Confounded, Diagnosis, DiagnosisConfig, Dropped, EffectKind, Progress, Rejected,
+    Residual, Step, diagnose, diagnose_with_progress,
 };
 #[cfg(feature = "dynamics")]
 pub use dynamics::{
@@ -108,6 +110,8 @@ pub use error::{DiscrepancyError, Result};
 pub use fit::Agreement;
 #[cfg(feature = "dynamics")]
 pub use odometry::{LegOdometryConfig, leg_odometry};
+
+pub use timing::{GainInterval, RowDelayProfile};
 
 pub use sensor::{
     SensorEffect, SensorModel, SensorRenderer, WorldTrace, gap, generate_measured, scripted_trace,

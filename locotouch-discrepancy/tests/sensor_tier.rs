@@ -157,6 +157,10 @@ fn a_row_scan_skew_is_told_apart_from_a_latency() {
         8,
     );
     assert_eq!(names(&d), ["row_scan_skew"], "{}", d.verdict);
+    // What told it apart: the rows' own delays rise with the row.
+    let p = d.row_delay_profile.as_ref().unwrap();
+    assert!(p.rises(3.0), "{p:?}");
+    assert!((p.slope_s_per_row - 0.002).abs() < 0.0006, "{p:?}");
     let SensorEffect::RowScanSkew { seconds_per_row } = d.effects[0] else {
         unreachable!()
     };
@@ -316,4 +320,25 @@ fn fuller_run_negative_controls_and_magnitudes() {
         "{false_positives} false positives in 20"
     );
     assert_eq!(wrong, 0);
+}
+
+#[test]
+fn a_pure_latency_is_not_read_as_a_scan_skew_and_the_skew_is_reported_beside_it() {
+    let d = one(SensorEffect::Latency { seconds: 0.035 }, 12);
+    assert_eq!(names(&d), ["latency"], "{}", d.verdict);
+    let p = d.row_delay_profile.as_ref().unwrap();
+    // Flat: every informative row's delay near the latency, the slope within noise of 0.
+    assert!(p.rows_used >= 3, "{p:?}");
+    assert!(!p.rises(3.0), "{p:?}");
+    assert!((p.common_delay_s - 0.035).abs() < 0.003, "{p:?}");
+    // The richer explanation is reported with its held-out gap and why it was not taken.
+    let alt = &d.alternatives[0];
+    assert!(
+        alt.effects
+            .iter()
+            .any(|e| matches!(e, SensorEffect::RowScanSkew { .. })),
+        "{alt:?}"
+    );
+    assert!(alt.reason.contains("do not rise"), "{}", alt.reason);
+    assert!(at_floor(&d), "{}", d.verdict);
 }

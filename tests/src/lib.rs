@@ -2,4 +2,5 @@
 //! they share that is not the project's own code: [`skins`], independent "measured data"
 //! generators for the discrepancy workflow.
 
+pub mod outsider_skins;
 pub mod skins;

@@ -14,6 +14,7 @@ use locotouch_discrepancy::{
 };
 use locotouch_env::recording::RecordedFrame;
 use locotouch_tactile::TaxelMap;
+use locotouch_tests::outsider_skins::{OutsiderSkin, record_outsider};
 use locotouch_tests::skins::{Cylinder, Hidden, Motion, Skin, record};
 
 const RATE_HZ: f64 = 100.0;
@@ -68,26 +69,6 @@ fn run(skin: &Skin, hidden: &Hidden, seed: u64, seconds: f64) -> Diagnosis {
         &config(seed),
     )
     .unwrap()
-}
-
-/// Diagnosis against a calibration made on a healthy recording of the same skin.
-fn run_against_reference(skin: &Skin, hidden: &Hidden, seed: u64, seconds: f64) -> Diagnosis {
-    let (ref_trace, ref_maps) = recording(skin, &Hidden::none(), seed + 1000, seconds);
-    let cal = calibrate(
-        &ref_trace,
-        &ref_maps,
-        1.0,
-        &SensorModel::baseline(),
-        &CalibrationConfig::default(),
-    )
-    .unwrap();
-    let (trace, maps) = recording(skin, hidden, seed, seconds);
-    let config = DiagnosisConfig {
-        calibrate: false,
-        refit_threshold: true,
-        ..config(seed)
-    };
-    diagnose(&trace, &maps, RATE_HZ, &cal.model, &config).unwrap()
 }
 
 fn names(d: &Diagnosis) -> Vec<&'static str> {
@@ -238,6 +219,48 @@ fn cases() -> Vec<Case> {
             },
             &["dead_row", "random_flips"],
         ),
+        case(
+            "latency 25 ms",
+            Hidden {
+                latency_s: 0.025,
+                ..h()
+            },
+            &["latency"],
+        ),
+        case(
+            "latency 40 ms",
+            Hidden {
+                latency_s: 0.04,
+                ..h()
+            },
+            &["latency"],
+        ),
+        case(
+            "scan skew 2.5 ms/row",
+            Hidden {
+                skew_s_per_row: 0.0025,
+                ..h()
+            },
+            &["row_scan_skew"],
+        ),
+        case(
+            "latency 20 ms + scan skew 1.5 ms/row",
+            Hidden {
+                latency_s: 0.02,
+                skew_s_per_row: 0.0015,
+                ..h()
+            },
+            &["latency", "row_scan_skew"],
+        ),
+        case(
+            "latency 35 ms + flips +0.5 % (small beside large)",
+            Hidden {
+                latency_s: 0.035,
+                extra_flips: 0.005,
+                ..h()
+            },
+            &["latency", "random_flips"],
+        ),
         Case {
             expect_unexplained: true,
             ..case(
@@ -264,32 +287,102 @@ fn cases() -> Vec<Case> {
     ]
 }
 
+/// The skins of the confusion table: the two of `skins` at 100 Hz, and the two outsider
+/// skins of `outsider_skins` (their own mechanics, clocks and noise: foam at 60 Hz, membrane
+/// switches at 125 Hz with jittered time stamps).
+const SKINS: [&str; 4] = ["hertz", "gauss", "foam", "punch"];
+
+/// A recording of `skin` (one of [`SKINS`]) with `hidden`: the trace, the maps, the rate.
+fn recording_of(
+    skin: &str,
+    hidden: &Hidden,
+    seed: u64,
+    seconds: f64,
+) -> (WorldTrace, Vec<TaxelMap>, f64) {
+    let outsider = match skin {
+        "hertz" => None,
+        "gauss" => None,
+        "foam" => Some(OutsiderSkin::Foam),
+        _ => Some(OutsiderSkin::Punch),
+    };
+    match outsider {
+        None => {
+            let s = if skin == "hertz" {
+                Skin::hertz()
+            } else {
+                Skin::gauss()
+            };
+            let (trace, maps) = recording(&s, hidden, seed, seconds);
+            (trace, maps, RATE_HZ)
+        }
+        Some(o) => {
+            let (header, frames) = record_outsider(o, hidden, cylinder(seed), seconds, seed);
+            let trace = WorldTrace::from_frames(&header, &frames).unwrap();
+            (
+                trace,
+                frames.into_iter().map(|f| f.taxels).collect(),
+                header.rate_hz,
+            )
+        }
+    }
+}
+
+/// One case of the table on `skin`: (diagnosis, seconds it took).
+fn run_case(skin: &str, c: &Case, seed: u64, seconds: f64) -> (Diagnosis, f64) {
+    let config = config(seed);
+    let (trace, maps, rate) = recording_of(skin, &c.hidden, seed, seconds);
+    let started = std::time::Instant::now();
+    let d = if c.reference {
+        let (rt, rm, _) = recording_of(skin, &Hidden::none(), seed + 1000, seconds);
+        let cal = calibrate(
+            &rt,
+            &rm,
+            1.0,
+            &SensorModel::baseline(),
+            &CalibrationConfig::default(),
+        )
+        .unwrap();
+        let config = DiagnosisConfig {
+            calibrate: false,
+            refit_threshold: true,
+            ..config
+        };
+        diagnose(&trace, &maps, rate, &cal.model, &config).unwrap()
+    } else {
+        diagnose(&trace, &maps, rate, &SensorModel::baseline(), &config).unwrap()
+    };
+    (d, started.elapsed().as_secs_f64())
+}
+
 #[test]
-#[ignore = "about 20 minutes; the closing note's confusion table"]
+#[ignore = "about an hour on 2 cores; the closing note's confusion table"]
 fn confusion_table() {
     let mut right = 0;
     let mut total = 0;
     println!(
-        "| skin | hidden | named | unexplained | parameters | calibration (footprint x, y; threshold) | held-out gap: nominal -> calibrated -> final (noise + model-form floor) | right |"
+        "| skin | hidden | named (parameters) | close alternatives | unexplained | calibration (footprint x, y; threshold) | held-out gap: nominal -> calibrated -> final (noise + model-form floor) | s | right |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
-    // `CASE=<part of a case's name>` and `SKIN=hertz|gauss` run a part of the table.
+    println!("|---|---|---|---|---|---|---|---|---|");
+    // `CASE=<part of a case's name>[|<another>...]` and `SKIN=hertz|gauss|foam|punch` run a
+    // part of the table.
     let only = std::env::var("CASE").ok();
     let only_skin = std::env::var("SKIN").ok();
-    for (skin_name, skin) in [("hertz", Skin::hertz()), ("gauss", Skin::gauss())] {
-        if only_skin.as_ref().is_some_and(|s| s != skin_name) {
+    for (skin_index, skin_name) in SKINS.iter().enumerate() {
+        if only_skin
+            .as_ref()
+            .is_some_and(|s| !s.split('|').any(|s| s == *skin_name))
+        {
             continue;
         }
         for (i, c) in cases().into_iter().enumerate() {
-            if only.as_ref().is_some_and(|o| !c.name.contains(o.as_str())) {
+            if only
+                .as_ref()
+                .is_some_and(|o| !o.split('|').any(|o| c.name.contains(o)))
+            {
                 continue;
             }
-            let seed = 100 + i as u64 + if skin_name == "gauss" { 50 } else { 0 };
-            let d = if c.reference {
-                run_against_reference(&skin, &c.hidden, seed, 20.0)
-            } else {
-                run(&skin, &c.hidden, seed, 20.0)
-            };
+            let seed = 100 + i as u64 + 50 * skin_index as u64;
+            let (d, secs) = run_case(skin_name, &c, seed, 20.0);
             // Out of the library: unexplained, and whatever stays in the model only a partial
             // explanation (never claimed as the cause).
             let ok = if c.expect_unexplained {
@@ -302,15 +395,33 @@ fn confusion_table() {
             };
             total += 1;
             right += usize::from(ok);
-            let params: Vec<String> = d
-                .effects
+            let params: Vec<String> = d.effects.iter().map(effect_in_words).collect();
+            let alternatives: Vec<String> = d
+                .alternatives
                 .iter()
-                .map(|e| serde_json::to_string(e).unwrap())
+                .map(|a| {
+                    format!(
+                        "{} ({:.2} %)",
+                        a.effects
+                            .iter()
+                            .map(effect_in_words)
+                            .collect::<Vec<_>>()
+                            .join(" + "),
+                        100.0 * a.holdout_gap
+                    )
+                })
                 .collect();
             let cal = d.calibration.as_ref().map_or("reference".to_string(), |c| {
                 format!(
-                    "{:.2}, {:.2}; {:.2}",
-                    c.footprint_scale[0], c.footprint_scale[1], c.threshold_scale
+                    "{:.2}, {:.2}; {:.2}{}",
+                    c.footprint_scale[0],
+                    c.footprint_scale[1],
+                    c.threshold_scale,
+                    if c.rejected_gap.is_some() {
+                        " (first fit rejected)"
+                    } else {
+                        ""
+                    }
                 )
             });
             let gap_cal = d
@@ -318,11 +429,19 @@ fn confusion_table() {
                 .as_ref()
                 .map_or(f64::NAN, |c| c.gap_calibrated);
             println!(
-                "| {skin_name} | {} | {:?} | {} | {} | {cal} | {:.2} -> {:.2} -> {:.2} % ({:.2} + {:.2}) | {} |",
+                "| {skin_name} | {} | {} | {} | {} | {cal} | {:.2} -> {:.2} -> {:.2} % ({:.2} + {:.2}) | {secs:.0} | {} |",
                 c.name,
-                names(&d),
+                if params.is_empty() {
+                    "-".to_string()
+                } else {
+                    params.join(", ")
+                },
+                if alternatives.is_empty() {
+                    "-".to_string()
+                } else {
+                    alternatives.join("; ")
+                },
                 d.unexplained,
-                params.join(", "),
                 100.0 * d.gap_before,
                 100.0 * gap_cal,
                 100.0 * d.gap_after,
@@ -330,7 +449,7 @@ fn confusion_table() {
                 100.0 * d.model_form_floor,
                 if ok { "yes" } else { "NO" }
             );
-            if !ok {
+            if !ok || std::env::var("VERBOSE").is_ok() {
                 println!("    {}", d.verdict);
                 let r = &d.residual_after;
                 println!(
@@ -358,4 +477,26 @@ fn confusion_table() {
     }
     println!("right: {right} of {total}");
     assert_eq!(right, total);
+}
+
+/// An effect with its parameter in the units people read.
+fn effect_in_words(e: &SensorEffect) -> String {
+    match *e {
+        SensorEffect::Latency { seconds } => format!("latency {:.1} ms", 1e3 * seconds),
+        SensorEffect::RowScanSkew { seconds_per_row } => {
+            format!("row_scan_skew {:.2} ms/row", 1e3 * seconds_per_row)
+        }
+        SensorEffect::DeadRow { row } => format!("dead_row {row}"),
+        SensorEffect::DeadColumn { column } => format!("dead_column {column}"),
+        SensorEffect::RandomFlips { rate } => format!("random_flips {:.2} %", 100.0 * rate),
+        SensorEffect::ContactSpread {
+            footprint_x_m,
+            footprint_y_m,
+        } => format!(
+            "contact_spread {:.1} x {:.1} mm",
+            1e3 * footprint_x_m,
+            1e3 * footprint_y_m
+        ),
+        other => serde_json::to_string(&other).unwrap_or_default(),
+    }
 }
