@@ -1108,8 +1108,13 @@ pub fn diagnose_with_progress(
             })
             .collect::<Result<Vec<_>>>()?;
         let mut weakest: Option<(usize, f64, f64, Vec<SensorEffect>, SensorModel)> = None;
+        // A skew kept because the held-out rows' own delays rise stays: that slope, which
+        // only a skew predicts, is its held-out evidence (the gap gains little from it on a
+        // contact a few rows wide).
+        let skew_evidenced = row_delay_profile.as_ref().is_some_and(|p| p.rises(SLOPE_Z));
         for (i, (gain, se, others, base)) in removals.into_iter().enumerate() {
             if gain <= 2.0 * se
+                && !(skew_evidenced && is_skew(&effects[i]))
                 && weakest
                     .as_ref()
                     .is_none_or(|w| gain - 2.0 * se < w.1 - 2.0 * w.2)
@@ -1138,6 +1143,15 @@ pub fn diagnose_with_progress(
         current = render(&model, trace)?;
     }
 
+    // An alternative to effects the final model no longer has (a skew dropped as it did not
+    // hold) is no longer one.
+    alternatives.retain(|a| {
+        a.instead_of.iter().all(|x| {
+            effects
+                .iter()
+                .any(|e| EffectKind::of(e) == EffectKind::of(x))
+        })
+    });
     // Against a reference, a threshold refitted far from the reference's may be a wider (or
     // narrower) contact in disguise: the ridge between them is measured, and the two are
     // named apart where the held-out data can tell them apart, reported together where not.
