@@ -246,12 +246,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 &config.calibration,
             )?;
             println!(
-                "calibrated on {}: footprint {:.2} x {:.2} of the nominal, threshold {:.2} x \
-                 (held-out {:.2} % -> {:.2} %)",
+                "calibrated on {}: footprint {:.2} x {:.2} of the nominal, threshold {:.2} x, \
+                 the skin's own delay {:.1} ms (held-out {:.2} % -> {:.2} %)",
                 path.display(),
                 cal.footprint_scale[0],
                 cal.footprint_scale[1],
                 cal.threshold_scale,
+                1e3 * cal.model.latency_s,
                 100.0 * cal.gap_nominal,
                 100.0 * cal.gap_calibrated
             );

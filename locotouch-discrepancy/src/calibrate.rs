@@ -26,6 +26,15 @@ pub struct CalibrationConfig {
     /// A calibrated scale outside this band is reported as far from the nominal.
     /// Default [0.8, 1.25].
     pub nominal_band: [f64; 2],
+    /// In [`calibrate`] (a healthy reference recording): fit the skin's own delay as well, a
+    /// latency of up to `max_latency_frames` frames, kept where it lowers the held-out gap. A
+    /// skin whose readings lag the contact (a foam's creep, a switch's snap hysteresis) then
+    /// carries that lag into the diagnoses against it, instead of showing it as a latency in
+    /// each. Default true. (The diagnosis's own calibration never fits a delay: there a delay is
+    /// an effect.)
+    pub fit_latency: bool,
+    /// Longest delay the reference's latency fit tries, frames. Default 8.
+    pub max_latency_frames: f64,
 }
 
 impl Default for CalibrationConfig {
@@ -34,6 +43,8 @@ impl Default for CalibrationConfig {
             footprint_scale_range: [0.1, 3.0],
             threshold_scale_range: [0.05, 20.0],
             nominal_band: [0.8, 1.25],
+            fit_latency: true,
+            max_latency_frames: 8.0,
         }
     }
 }
@@ -54,6 +65,13 @@ impl CalibrationConfig {
         range("footprint_scale_range", self.footprint_scale_range)?;
         range("threshold_scale_range", self.threshold_scale_range)?;
         range("nominal_band", self.nominal_band)?;
+        if !(self.max_latency_frames.is_finite() && self.max_latency_frames > 0.0) {
+            return Err(DiscrepancyError::InvalidConfig {
+                name: "max_latency_frames",
+                value: self.max_latency_frames,
+                reason: "must be > 0",
+            });
+        }
         Ok(self)
     }
 }
@@ -293,6 +311,49 @@ pub(crate) fn report(
     }
 }
 
+/// The skin's own delay: the latency (quarter frames up to `max_latency_frames`, read from
+/// a force timeline of `model`'s footprint, the best refined by a parabola) that fits the fit
+/// half best, as `model` with it; `None` when no delay fits better than none.
+fn fit_own_latency(
+    model: &SensorModel,
+    trace: &WorldTrace,
+    measured: &[TaxelMap],
+    fit_frames: &[usize],
+    config: &CalibrationConfig,
+) -> Result<Option<SensorModel>> {
+    let n = trace.t_s.len();
+    if n < 2 {
+        return Ok(None);
+    }
+    let frame = (trace.t_s[n - 1] - trace.t_s[0]) / (n - 1) as f64;
+    if !frame.is_finite() || frame <= 0.0 {
+        return Ok(None);
+    }
+    let max = config.max_latency_frames * frame;
+    let step = 0.25 * frame;
+    let timeline = SensorRenderer::new(model.clone())?.timeline(trace, max + frame, step)?;
+    let grid: Vec<f64> = (0..=(max / step).floor() as usize)
+        .map(|j| j as f64 * step)
+        .collect();
+    let ll = grid
+        .iter()
+        .map(|&d| {
+            let mut m = model.clone();
+            m.latency_s = d;
+            let maps = SensorRenderer::new(m)?.render_noise_free_with(trace, &timeline)?;
+            Ok(log_likelihood(&maps, measured, fit_frames))
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    let i = super::timing::argmax(&ll);
+    let mut m = model.clone();
+    m.latency_s = if i == 0 {
+        0.0
+    } else {
+        super::timing::vertex(&ll, &grid, i)
+    };
+    Ok((m.latency_s != model.latency_s).then_some(m))
+}
+
 /// Calibrates `nominal` to a recording: footprint per axis and threshold, fitted on alternate
 /// `block_s` blocks, the gap reported on the others. Use it on a recording of the skin known
 /// to be healthy, then diagnose other recordings against [`Calibration::model`] with
@@ -308,14 +369,36 @@ pub fn calibrate(
     config: &CalibrationConfig,
 ) -> Result<Calibration> {
     let (fit_frames, holdout) = super::diagnose::split(trace, measured, block_s)?;
-    let model = fit(nominal, nominal, trace, measured, &fit_frames, config, true)?;
+    let mut model = fit(nominal, nominal, trace, measured, &fit_frames, config, true)?;
     let gap = |m: &SensorModel| -> Result<f64> {
         let maps = SensorRenderer::new(m.clone())?.render_noise_free(trace)?;
         Ok(super::diagnose::mean(&super::diagnose::frame_gaps(
             &maps, measured, &holdout,
         )))
     };
-    let (g0, g1) = (gap(nominal)?, gap(&model)?);
+    let (g0, mut g1) = (gap(nominal)?, gap(&model)?);
+    // The delay, then the footprint and threshold again with it in place (they had absorbed
+    // its blur), twice; each round kept where the held-out gap falls.
+    for _ in 0..if config.fit_latency { 2 } else { 0 } {
+        let Some(delayed) = fit_own_latency(&model, trace, measured, &fit_frames, config)? else {
+            break;
+        };
+        let refit = fit(
+            &delayed,
+            nominal,
+            trace,
+            measured,
+            &fit_frames,
+            config,
+            true,
+        )?;
+        let g = gap(&refit)?;
+        if g >= g1 {
+            break;
+        }
+        model = refit;
+        g1 = g;
+    }
     Ok(report(model, nominal, g0, g1, config))
 }
 
@@ -405,5 +488,44 @@ mod tests {
         };
         let s = scale(&wide, true);
         assert!(s < lo, "scale {s} with the range opened");
+    }
+
+    #[test]
+    fn a_reference_carries_the_skins_own_delay_and_a_skin_without_one_gets_none() {
+        let lagging = SensorModel {
+            footprint_x_m: 0.015,
+            latency_s: 0.023,
+            ..SensorModel::baseline()
+        };
+        for (skin, seed) in [(lagging, 31), (SensorModel::baseline(), 32)] {
+            let (trace, maps, _) = recording(&skin, seed);
+            let cal = calibrate(
+                &trace,
+                &maps,
+                1.0,
+                &SensorModel::baseline(),
+                &CalibrationConfig::default(),
+            )
+            .unwrap();
+            assert!(
+                (cal.model.latency_s - skin.latency_s).abs() < 0.003,
+                "{:?} for {:?}",
+                cal.model,
+                skin
+            );
+            let off = calibrate(
+                &trace,
+                &maps,
+                1.0,
+                &SensorModel::baseline(),
+                &CalibrationConfig {
+                    fit_latency: false,
+                    ..CalibrationConfig::default()
+                },
+            )
+            .unwrap();
+            assert_eq!(off.model.latency_s, 0.0);
+            assert!(cal.gap_calibrated <= off.gap_calibrated + 1e-12);
+        }
     }
 }

@@ -1397,7 +1397,9 @@ fn decide_timing(
         }
     }
     let last_row = rows.saturating_sub(1) as f64;
-    let found_max = found_lat.unwrap_or(0.0) + found_skew.unwrap_or(0.0) * last_row;
+    let found_max = base.latency_s
+        + found_lat.unwrap_or(0.0)
+        + (base.row_scan_skew_s_per_row + found_skew.unwrap_or(0.0)) * last_row;
     // The delays tried per row: up to the latency grid's top (8 frames) or 1.5 times the found
     // delay of the last row, in quarter frames.
     let max_delay = (8.0 * frame).max(1.5 * found_max);
@@ -1454,8 +1456,14 @@ fn decide_timing(
     if !used.is_empty() {
         mean_row = used.iter().map(|u| u.0 as f64).sum::<f64>() / used.len() as f64;
     }
-    let mut lat_starts = vec![profile.common_delay_s];
-    let mut pair_starts = vec![(profile.intercept_s, profile.slope_s_per_row)];
+    // The profile's delays are whole (the baseline's own delay, a reference's, included);
+    // the hypotheses add to the baseline's.
+    let (own_lat, own_skew) = (plain.latency_s, plain.row_scan_skew_s_per_row);
+    let mut lat_starts = vec![profile.common_delay_s - own_lat];
+    let mut pair_starts = vec![(
+        profile.intercept_s - own_lat,
+        profile.slope_s_per_row - own_skew,
+    )];
     match (found_lat, found_skew) {
         (Some(l), None) => lat_starts.push(l),
         (l, Some(s)) => {
@@ -1512,7 +1520,19 @@ fn decide_timing(
     let gain = bootstrap_gain(&g_lat, &g_pair, &blocks, 1000, config.seed);
     let lr_pair = 2.0 * (l_pair - l_lat);
     let rises = held_out_profile.rises(SLOPE_Z);
-    let pair_wins = rises && lr_pair > CHI2_1_P001 && gain.mean > 0.0;
+    // The pair's own skew must be one the held-out rows' delays show: above what the slope's
+    // error lets pass as chance, and within 3 errors of the slope (a pair that fits its skew
+    // for another reason, a skin's own lag that differs between loading and unloading say,
+    // is not a skew).
+    let pair_skew = pair_effects.iter().find_map(|e| match e {
+        SensorEffect::RowScanSkew { seconds_per_row } => Some(*seconds_per_row),
+        _ => None,
+    });
+    let se = held_out_profile.slope_se_s_per_row;
+    let consistent = pair_skew.is_some_and(|s| {
+        s > SLOPE_Z * se && (s - held_out_profile.slope_s_per_row).abs() <= 3.0 * se
+    });
+    let pair_wins = rises && consistent && lr_pair > CHI2_1_P001 && gain.mean > 0.0;
     let profile = held_out_profile;
     let ms = |x: f64| 1e3 * x;
     let timing_of = |e: &[SensorEffect]| -> Vec<SensorEffect> {
@@ -1562,6 +1582,13 @@ fn decide_timing(
                 ms(profile.slope_se_s_per_row),
                 profile.rows_used,
                 ms(SLOPE_Z * profile.slope_se_s_per_row)
+            )
+        } else if !consistent {
+            format!(
+                "its fitted skew, {:.2} ms/row, is not the slope the held-out rows' delays show ({:+.2} +- {:.2} ms per row)",
+                ms(pair_skew.unwrap_or(0.0)),
+                ms(profile.slope_s_per_row),
+                ms(profile.slope_se_s_per_row)
             )
         } else if lr_pair <= CHI2_1_P001 {
             format!(

@@ -517,8 +517,158 @@ pub struct DynamicsDiagnosis {
     pub unexplained: bool,
     /// The final model.
     pub model: DynamicsModel,
+    /// How large an effect of each kind (not in the final model) this recording could have
+    /// shown: the smallest of the kind's candidates that, put into the final model's own
+    /// recordings of the held-out segments (its measurement noise), passes the held-out gate
+    /// against the final model. Against noise alone: another engine's or the real robot's
+    /// model-form misfit makes the true limit larger. `None` in a limit: not even the
+    /// largest candidate would show.
+    #[serde(default)]
+    pub detection_limits: Vec<DetectionLimit>,
     /// One paragraph for people.
     pub verdict: String,
+}
+
+/// The smallest effect of one kind a recording could have shown.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectionLimit {
+    /// The kind (`actuator_latency`, `base_mass`, ...).
+    pub kind: String,
+    /// The smallest detectable effect of the kind, or `None` beyond the candidates.
+    pub effect: Option<DynamicsEffect>,
+}
+
+/// `model`'s own value of the parameter `effect` sets.
+fn model_parameter(model: &DynamicsModel, effect: &DynamicsEffect) -> f64 {
+    match effect {
+        DynamicsEffect::ActuatorLatency { .. } => model.actuator_latency_s,
+        DynamicsEffect::FootCompliance { .. } => model.foot_radius_offset_m,
+        DynamicsEffect::FootFriction { .. } => model.foot_friction,
+        DynamicsEffect::BaseMass { .. } => model.base_mass_delta_kg,
+        DynamicsEffect::RotorInertia { .. } => model.armature_kg_m2,
+    }
+}
+
+/// `effect` with its parameter set to `x`.
+fn with_parameter(effect: &DynamicsEffect, x: f64) -> DynamicsEffect {
+    match effect {
+        DynamicsEffect::ActuatorLatency { .. } => DynamicsEffect::ActuatorLatency { seconds: x },
+        DynamicsEffect::FootCompliance { .. } => DynamicsEffect::FootCompliance {
+            early_touchdown_m: x,
+        },
+        DynamicsEffect::FootFriction { .. } => DynamicsEffect::FootFriction { coefficient: x },
+        DynamicsEffect::BaseMass { .. } => DynamicsEffect::BaseMass { delta_kg: x },
+        DynamicsEffect::RotorInertia { .. } => DynamicsEffect::RotorInertia { kg_m2: x },
+    }
+}
+
+/// Refits every accepted effect's parameter with the others in place (0.8, 0.9, 1.1 and 1.2
+/// times its value, on the fit segments), so that the first effect's parameter does not keep
+/// what it had absorbed of the next: returns the refitted effects and their fit error.
+fn refit_jointly(
+    baseline: &DynamicsModel,
+    effects: &[DynamicsEffect],
+    frames: &[DynFrame],
+    fit: &[usize],
+    steps: usize,
+    current_fit: f64,
+) -> Result<(Vec<DynamicsEffect>, f64)> {
+    use rayon::prelude::*;
+    let mut effects = effects.to_vec();
+    let mut best_fit = current_fit;
+    let model_of = |e: &[DynamicsEffect]| e.iter().fold(baseline.clone(), |m, x| m.with(x));
+    for i in 0..effects.len() {
+        let p = effects[i].parameter();
+        if p == 0.0 {
+            continue;
+        }
+        let tried = [0.8, 0.9, 1.1, 1.2]
+            .par_iter()
+            .map(|s| {
+                let mut trial = effects.clone();
+                trial[i] = with_parameter(&effects[i], p * s);
+                Ok((mean(&errors(&model_of(&trial), frames, fit, steps)?), trial))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        for (e, trial) in tried {
+            if e < best_fit {
+                best_fit = e;
+                effects = trial;
+            }
+        }
+    }
+    Ok((effects, best_fit))
+}
+
+/// The detection limit of each candidate kind absent from `model` (see
+/// [`DynamicsDiagnosis::detection_limits`]); the kinds' candidates tried from the smallest
+/// magnitude up, the first that passes is the limit.
+fn detection_limits(
+    model: &DynamicsModel,
+    present: &[DynamicsEffect],
+    frames: &[DynFrame],
+    hold: &[usize],
+    steps: usize,
+    seed: u64,
+    skip: &[&str],
+) -> Result<Vec<DetectionLimit>> {
+    use rayon::prelude::*;
+    let mut kinds: Vec<&'static str> = Vec::new();
+    for e in candidates(model) {
+        if !kinds.contains(&e.name())
+            && !skip.contains(&e.name())
+            && !present.iter().any(|p| p.name() == e.name())
+        {
+            kinds.push(e.name());
+        }
+    }
+    kinds
+        .par_iter()
+        .map(|kind| {
+            let mut of_kind: Vec<DynamicsEffect> = candidates(model)
+                .into_iter()
+                .filter(|e| e.name() == *kind)
+                .collect();
+            // Smallest change from the model's own value first.
+            let change = |e: &DynamicsEffect| (e.parameter() - model_parameter(model, e)).abs();
+            of_kind.sort_by(|a, b| change(a).total_cmp(&change(b)));
+            for e in of_kind {
+                let truth = model.with(&e);
+                let mut world = truth.world()?;
+                let mut fit_world = model.world()?;
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xde7e_c7ed);
+                let (mut without, mut with) = (Vec::new(), Vec::new());
+                for &k in hold {
+                    let (own_frames, at) =
+                        record_segment(&truth, &mut world, frames, k, steps, &mut rng)?;
+                    without.push(segment_error(
+                        &mut fit_world,
+                        &model.object,
+                        &own_frames,
+                        at,
+                        steps,
+                    )?);
+                    with.push(segment_error(
+                        &mut world,
+                        &truth.object,
+                        &own_frames,
+                        at,
+                        steps,
+                    )?);
+                }
+                if significant_gain(&without, &with) {
+                    return Ok(DetectionLimit {
+                        kind: (*kind).to_string(),
+                        effect: Some(e),
+                    });
+                }
+            }
+            Ok(DetectionLimit {
+                kind: (*kind).to_string(),
+                effect: None,
+            })
+        })
+        .collect()
 }
 
 fn candidates(model: &DynamicsModel) -> Vec<DynamicsEffect> {
@@ -613,7 +763,16 @@ pub fn diagnose_dynamics(
     let gap_before = mean(&base_hold);
     let mut cur_fit = mean(&errors(&model, &dyn_f, &fit, h)?);
     let mut cur_hold = base_hold;
-    for _ in 0..config.max_effects {
+    // What another engine's or the real robot's contacts leave (a reference's), known up
+    // front: each step's fit gain is judged against the excess over the floor, re-estimated
+    // under the current model, so that the search for a second effect is as keen as for the
+    // first (a 10 % gain of the whole gap was out of reach of a small effect beside a large
+    // one's remainder).
+    let form_floor = config
+        .reference
+        .as_ref()
+        .map_or(0.0, |r| (r.gap - r.noise_floor).max(0.0));
+    for step in 0..config.max_effects {
         let cands = candidates(&model)
             .into_iter()
             .filter(|e| {
@@ -630,17 +789,31 @@ pub fn diagnose_dynamics(
         else {
             break;
         };
-        if best_fit > 0.9 * cur_fit {
+        let floor_fit = if step == 0 {
+            0.0
+        } else {
+            noise_floor(&model, &dyn_f, &fit, h, config.seed ^ step as u64)? + form_floor
+        };
+        if cur_fit - best_fit < 0.1 * (cur_fit - floor_fit).max(0.0) {
             break;
         }
         let new_hold = errors(&model.with(&best), &dyn_f, &hold, h)?;
         if !significant_gain(&cur_hold, &new_hold) {
             break;
         }
-        model = model.with(&best);
         effects.push(best);
-        cur_fit = best_fit;
-        cur_hold = new_hold;
+        // Every accepted parameter again with the others in place.
+        let (refitted, refit_fit) = refit_jointly(baseline, &effects, &dyn_f, &fit, h, best_fit)?;
+        let refit_model = refitted.iter().fold(baseline.clone(), |m, e| m.with(e));
+        let refit_hold = if refitted == effects {
+            new_hold
+        } else {
+            errors(&refit_model, &dyn_f, &hold, h)?
+        };
+        effects = refitted;
+        model = refit_model;
+        cur_fit = refit_fit;
+        cur_hold = refit_hold;
         gaps.push(mean(&cur_hold));
     }
     // Leave one out: an effect whose removal from the final model does not lower the held-out
@@ -713,6 +886,15 @@ pub fn diagnose_dynamics(
     // from the recorded states with the recorded targets and the same measurement noise
     // (three noise seeds, averaged: one is too noisy a yardstick).
     let floor = noise_floor(&model, &dyn_f, &hold, h, config.seed)?;
+    let limits = detection_limits(
+        &model,
+        &effects,
+        &dyn_f,
+        &hold,
+        h,
+        config.seed,
+        if calibrate { &["foot_friction"] } else { &[] },
+    )?;
     // The model-form floor: with a reference, the healthy recording's gap (noise and what the
     // model's form leaves: another engine's or the real robot's contacts and joints) above
     // this recording's noise floor; the gap is unexplained beyond 1.25 times the reference's
@@ -769,7 +951,23 @@ pub fn diagnose_dynamics(
             }
             s
         };
+    let limits_text: Vec<String> = limits
+        .iter()
+        .map(|l| match &l.effect {
+            Some(e) => serde_json::to_string(e).unwrap_or_else(|_| l.kind.clone()),
+            None => format!("no {} of the candidates", l.kind),
+        })
+        .collect();
+    let verdict = if limits_text.is_empty() {
+        verdict
+    } else {
+        format!(
+            "{verdict} Detectable here (against noise alone): {}.",
+            limits_text.join(", ")
+        )
+    };
     Ok(DynamicsDiagnosis {
+        detection_limits: limits,
         gap_before,
         base_velocity,
         calibration,

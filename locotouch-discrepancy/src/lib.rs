@@ -102,9 +102,9 @@ pub use diagnose::{
 };
 #[cfg(feature = "dynamics")]
 pub use dynamics::{
-    BaseVelocitySource, DynamicsCalibration, DynamicsDiagnosis, DynamicsDiagnosisConfig,
-    DynamicsEffect, DynamicsModel, DynamicsReference, diagnose_dynamics, dynamics_reference,
-    generate_dynamics,
+    BaseVelocitySource, DetectionLimit, DynamicsCalibration, DynamicsDiagnosis,
+    DynamicsDiagnosisConfig, DynamicsEffect, DynamicsModel, DynamicsReference, diagnose_dynamics,
+    dynamics_reference, generate_dynamics,
 };
 pub use error::{DiscrepancyError, Result};
 pub use fit::Agreement;

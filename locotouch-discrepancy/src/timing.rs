@@ -33,7 +33,8 @@ pub struct RowDelayProfile {
     pub intercept_s: f64,
     /// Its slope, s per row (0 for a latency; a row scan skew's `seconds_per_row`).
     pub slope_s_per_row: f64,
-    /// Block-bootstrap standard error of the slope, s per row.
+    /// Standard error of the slope, s per row: the larger of the block bootstrap's and the
+    /// one the rows' scatter about the line gives (rows with biases of their own).
     pub slope_se_s_per_row: f64,
     /// The single delay that fits every row best together (a latency), s.
     pub common_delay_s: f64,
@@ -70,7 +71,7 @@ pub(crate) fn block_ids(t_s: &[f64], block_s: f64) -> Vec<usize> {
 
 /// The parabola's vertex through the three grid points around `i` (grid step `h`), clamped to
 /// the neighbours.
-fn vertex(values: &[f64], grid: &[f64], i: usize) -> f64 {
+pub(crate) fn vertex(values: &[f64], grid: &[f64], i: usize) -> f64 {
     if i == 0 || i + 1 >= values.len() {
         return grid[i];
     }
@@ -83,7 +84,8 @@ fn vertex(values: &[f64], grid: &[f64], i: usize) -> f64 {
     grid[i] + (0.5 * (a - c) / den).clamp(-1.0, 1.0) * h
 }
 
-fn argmax(values: &[f64]) -> usize {
+/// Index of the largest value (the first of equals).
+pub(crate) fn argmax(values: &[f64]) -> usize {
     let mut best = 0;
     for (i, v) in values.iter().enumerate() {
         if *v > values[best] {
@@ -257,12 +259,38 @@ pub(crate) fn row_delay_profile(
         .iter()
         .filter_map(|d| line(d).map(|l| l.1))
         .collect();
+    // The rows scatter about the line by more than their sampling error where each row has a
+    // bias of its own (taxels with thresholds of their own, a contact edge of another form):
+    // the slope's error from that scatter (the weighted residuals' reduced chi^2, when above
+    // 1), and the larger of it and the bootstrap's is the slope's error.
+    let pts: Vec<(f64, f64, f64)> = delays
+        .iter()
+        .enumerate()
+        .filter_map(|(r, x)| x.map(|x| (r as f64, x, weight[r])))
+        .collect();
+    let scatter_se = if pts.len() >= 3 {
+        let sw: f64 = pts.iter().map(|p| p.2).sum();
+        let mx = pts.iter().map(|p| p.2 * p.0).sum::<f64>() / sw.max(1e-300);
+        let sxx: f64 = pts.iter().map(|p| p.2 * (p.0 - mx).powi(2)).sum();
+        let chi2: f64 = pts
+            .iter()
+            .map(|p| p.2 * (p.1 - intercept - slope * p.0).powi(2))
+            .sum();
+        let reduced = chi2 / (pts.len() - 2) as f64;
+        if sxx > 0.0 {
+            (reduced.max(1.0) / sxx).sqrt()
+        } else {
+            0.0
+        }
+    } else {
+        0.0
+    };
     Ok(RowDelayProfile {
         delay_s: delays,
         delay_se_s: delay_se,
         intercept_s: intercept,
         slope_s_per_row: slope,
-        slope_se_s_per_row: sd(&slopes),
+        slope_se_s_per_row: sd(&slopes).max(scatter_se),
         common_delay_s: best(&ll_all),
         common_delay_se_s: sd(&common),
         rows_used,

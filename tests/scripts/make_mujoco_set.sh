@@ -19,3 +19,9 @@ wait
 run damping05 --seed 7 --joint-damping 0.5 &
 run neg2 --seed 8 &
 wait
+# A small second effect beside a large one, and each alone.
+run latency15_mass1 --seed 9 --latency-s 0.015 --base-mass-kg 1.0 &
+run latency15 --seed 10 --latency-s 0.015 &
+wait
+run mass1 --seed 11 --base-mass-kg 1.0 &
+wait

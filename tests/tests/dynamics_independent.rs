@@ -157,7 +157,21 @@ fn mujoco_confusion_table() {
             "damping05",
             "joint damping 0.5 N m s/rad (outside the library)",
         ),
+        (
+            "latency15_mass1",
+            "actuator_latency 0.015 s + base_mass +1.0 kg (small beside large)",
+        ),
+        ("latency15", "actuator_latency 0.015 s"),
+        ("mass1", "base_mass +1.0 kg"),
     ];
+    // `CASE=<name>[|<name>...]` runs a part of the table; recordings missing from the set
+    // are skipped.
+    let only = std::env::var("CASE").ok();
+    let cases: Vec<(&str, &str)> = cases
+        .into_iter()
+        .filter(|(n, _)| only.as_ref().is_none_or(|o| o.split('|').any(|o| o == *n)))
+        .filter(|(n, _)| dir.join(format!("{n}.jsonl")).exists())
+        .collect();
     println!(
         "| recording | hidden | named | gap before | after | floor (noise + model form) | unexplained |"
     );
