@@ -1465,7 +1465,11 @@ fn decide_timing(
         profile.slope_s_per_row - own_skew,
     )];
     match (found_lat, found_skew) {
-        (Some(l), None) => lat_starts.push(l),
+        (Some(l), None) => {
+            lat_starts.push(l);
+            // The found latency with a small skew, besides the profile's line.
+            pair_starts.push((l, 0.05 * frame));
+        }
         (l, Some(s)) => {
             pair_starts.push((l.unwrap_or(0.0), s));
             lat_starts.push(l.unwrap_or(0.0) + s * mean_row);

@@ -261,8 +261,9 @@ pub(crate) fn row_delay_profile(
         .collect();
     // The rows scatter about the line by more than their sampling error where each row has a
     // bias of its own (taxels with thresholds of their own, a contact edge of another form):
-    // the slope's error from that scatter (the weighted residuals' reduced chi^2, when above
-    // 1), and the larger of it and the bootstrap's is the slope's error.
+    // the slope's error from that scatter (the weighted residuals' reduced chi^2, where the
+    // chi^2 is beyond its 99 % point), and the larger of it and the bootstrap's is the
+    // slope's error.
     let pts: Vec<(f64, f64, f64)> = delays
         .iter()
         .enumerate()
@@ -276,9 +277,13 @@ pub(crate) fn row_delay_profile(
             .iter()
             .map(|p| p.2 * (p.1 - intercept - slope * p.0).powi(2))
             .sum();
-        let reduced = chi2 / (pts.len() - 2) as f64;
-        if sxx > 0.0 {
-            (reduced.max(1.0) / sxx).sqrt()
+        let dof = (pts.len() - 2) as f64;
+        // Only scatter beyond chance (the chi^2 99 % point, Wilson-Hilferty) counts: with a
+        // handful of rows the reduced chi^2 of sampling noise alone often reaches 2.
+        let h = 2.0 / (9.0 * dof);
+        let chi2_99 = dof * (1.0 - h + 2.326 * h.sqrt()).powi(3);
+        if sxx > 0.0 && chi2 > chi2_99 {
+            (chi2 / dof / sxx).sqrt()
         } else {
             0.0
         }
