@@ -1164,9 +1164,13 @@ pub fn diagnose_with_progress(
             .any(|e| matches!(e, SensorEffect::ContactSpread { .. }))
     {
         match threshold_or_spread(&base_model, &effects, &nominal, &current, &data, config)? {
-            Some(ThresholdOrSpread::Spread { effect, maps }) => {
+            Some(ThresholdOrSpread::Spread {
+                effect,
+                threshold_n,
+                maps,
+            }) => {
                 let before = mean(&frame_gaps(&current, measured, &data.holdout_frames));
-                base_model.threshold_n = nominal.threshold_n;
+                base_model.threshold_n = threshold_n;
                 effects.push(effect);
                 model = base_model.with_all(&effects);
                 let l_before = counts(&current, measured, &data.fit_frames).log_likelihood();
@@ -1656,10 +1660,11 @@ fn gated_recalibrate(
 
 /// What [`threshold_or_spread`] found.
 enum ThresholdOrSpread {
-    /// The spread explains the recording better than the refitted threshold: the effect, and
-    /// the maps with the threshold back at the reference's.
+    /// The spread explains the recording better than the refitted threshold: the effect, the
+    /// threshold with it (the reference's, or refitted beside the spread) and the maps.
     Spread {
         effect: SensorEffect,
+        threshold_n: f64,
         maps: Vec<TaxelMap>,
     },
     /// Both fit alike.
@@ -1668,10 +1673,10 @@ enum ThresholdOrSpread {
 
 /// Against a reference (`refit_threshold` without `calibrate`): when the refitted threshold
 /// of `base` is outside the nominal band of the reference's (`nominal`), the footprint is
-/// scanned from the reference's towards the side that widens (a lower threshold) or narrows
+/// scanned from the reference's (1 to 3 times) towards the side that widens (a lower threshold) or narrows
 /// (a higher one) the footprint, the threshold profiled at each; the held-out gaps along that
-/// ridge say whether the threshold alone, the spread alone (threshold at the reference's), or
-/// both alike explain the recording.
+/// ridge say whether the threshold alone, the spread (at the reference's threshold, or with
+/// both moved where the threshold alone falls short), or both alike explain the recording.
 fn threshold_or_spread(
     base: &SensorModel,
     effects: &[SensorEffect],
@@ -1686,9 +1691,12 @@ fn threshold_or_spread(
         return Ok(None);
     }
     let widen = th_scale < 1.0;
+    // Up to 3 times (a threshold at a twentieth of the reference's can stand for a footprint
+    // twice as wide), finely near the reference's.
     let scales: Vec<f64> = (0..=16)
-        .map(|k| {
-            let step = 0.05 * f64::from(k);
+        .map(|k| 0.05 * f64::from(k))
+        .chain((1..=12).map(|k| 0.8 + 0.1 * f64::from(k)))
+        .map(|step| {
             if widen {
                 1.0 + step
             } else {
@@ -1759,18 +1767,27 @@ fn threshold_or_spread(
         return Ok(None);
     };
     let (threshold_alike, spread_alike) = (alike(&g_current), alike(&all[spread_i].2));
-    let spread_effect = SensorEffect::ContactSpread {
-        footprint_x_m: nominal.footprint_x_m * all[spread_i].0,
-        footprint_y_m: nominal.footprint_y_m * all[spread_i].0,
+    let spread_of = |s: f64| SensorEffect::ContactSpread {
+        footprint_x_m: nominal.footprint_x_m * s,
+        footprint_y_m: nominal.footprint_y_m * s,
     };
-    if spread_alike && !threshold_alike {
-        let maps = all.swap_remove(spread_i).3;
+    let spread_effect = spread_of(all[spread_i].0);
+    if !threshold_alike {
+        // The threshold alone falls short of the ridge's best: the footprint changed. At the
+        // reference's threshold where that fits alike, else with the best point's threshold
+        // (both moved).
+        let i = if spread_alike { spread_i } else { best_i };
+        if all[i].0 == 1.0 {
+            return Ok(None);
+        }
+        let (s, th, _, maps) = all.swap_remove(i);
         return Ok(Some(ThresholdOrSpread::Spread {
-            effect: spread_effect,
+            effect: spread_of(s),
+            threshold_n: th,
             maps,
         }));
     }
-    if !(spread_alike && threshold_alike) {
+    if !spread_alike {
         return Ok(None);
     }
     let ridge: Vec<[f64; 3]> = all
