@@ -129,6 +129,39 @@ fn taxels_stuck_on_are_reported_unexplained_not_misnamed() {
     );
 }
 
+#[test]
+fn a_wider_contact_against_a_reference_is_named_not_hidden_in_the_threshold() {
+    // The Hertzian skin's electrodes 1.4 times larger, diagnosed against a healthy recording:
+    // the threshold refitted alone reaches the bottom of its range (0.05 x the reference's)
+    // and still falls short of a wider footprint with a threshold beside it.
+    let c = Case {
+        reference: true,
+        ..case_of(
+            "contact spread x1.4 (vs reference)",
+            Hidden {
+                spread: 1.4,
+                ..Hidden::none()
+            },
+            &["contact_spread"],
+        )
+    };
+    let (d, _) = run_case("hertz", &c, 116, 20.0);
+    println!("{}", d.verdict);
+    assert_eq!(names(&d), ["contact_spread"], "{}", d.verdict);
+    assert!(!d.unexplained, "{}", d.verdict);
+    assert!(d.gap_after < 0.9 * d.gap_before, "{}", d.verdict);
+}
+
+fn case_of(name: &'static str, hidden: Hidden, expect: &[&'static str]) -> Case {
+    Case {
+        name,
+        hidden,
+        expect: expect.to_vec(),
+        expect_unexplained: false,
+        reference: false,
+    }
+}
+
 /// One case of the confusion table.
 struct Case {
     name: &'static str,
@@ -143,13 +176,7 @@ struct Case {
 
 fn cases() -> Vec<Case> {
     let h = Hidden::none;
-    let case = |name, hidden, expect: &[&'static str]| Case {
-        name,
-        hidden,
-        expect: expect.to_vec(),
-        expect_unexplained: false,
-        reference: false,
-    };
+    let case = case_of;
     vec![
         case("negative control", h(), &[]),
         case("negative control (2)", h(), &[]),
