@@ -1011,12 +1011,16 @@ pub fn diagnose_with_progress(
         model = base_model.with_all(&effects);
         current = render(&model, trace)?;
         if recalibrates
-            && let Some((b, maps)) =
-                gated_recalibrate(&base_model, &effects, &nominal, &current, &data, config)?
+            && gated_recalibrate(
+                &mut base_model,
+                &mut current,
+                &effects,
+                &nominal,
+                &data,
+                config,
+            )?
         {
-            base_model = b;
             model = base_model.with_all(&effects);
-            current = maps;
         }
         if let Some(last) = steps.last_mut() {
             last.effect = effects[effects.len() - 1];
@@ -1029,9 +1033,10 @@ pub fn diagnose_with_progress(
     // first, and a skew beside a latency takes part of it. What only one predicts decides:
     // the rows' own delays, flat for a latency, rising with the row for a skew. The found
     // timing effects are replaced by the two hypotheses, each refitted with the others in
-    // place; the richer one (latency + skew) is kept only when the rows' delays rise beyond
-    // chance, it beats the latency alone on the fit half by the chi^2 0.1 % point, and its
-    // held-out gain over it holds across a block bootstrap. The other is reported beside.
+    // place; the richer one (latency + skew) is kept only when the held-out rows' delays rise
+    // beyond chance, its skew is that slope, it beats the latency alone on the fit half by the
+    // chi^2 0.1 % point and it lowers the held-out gap (see `decide_timing`). The other is
+    // reported beside.
     let mut row_delay_profile = None;
     let mut alternatives = Vec::new();
     progress(Progress::new(
@@ -1054,12 +1059,16 @@ pub fn diagnose_with_progress(
         // effect was missing or wrong absorbed its blur), kept where it lowers the held-out
         // gap.
         if recalibrates
-            && let Some((b, maps)) =
-                gated_recalibrate(&base_model, &effects, &nominal, &current, &data, config)?
+            && gated_recalibrate(
+                &mut base_model,
+                &mut current,
+                &effects,
+                &nominal,
+                &data,
+                config,
+            )?
         {
-            base_model = b;
             model = base_model.with_all(&effects);
-            current = maps;
         }
     }
     progress(Progress::new("final model", config.max_effects + 2, stages));
@@ -1450,16 +1459,12 @@ fn decide_timing(
         e
     };
     // Starts: the profile's, and the greedy search's own where it had that hypothesis.
-    let mut mean_row = 0.0;
-    let used: Vec<(usize, f64)> = profile
-        .delay_s
-        .iter()
-        .enumerate()
-        .filter_map(|(r, d)| d.map(|_| (r, 1.0)))
+    // The mean of the informative rows (0-based).
+    let used: Vec<f64> = (0..profile.delay_s.len())
+        .filter(|&r| profile.delay_s[r].is_some())
+        .map(|r| r as f64)
         .collect();
-    if !used.is_empty() {
-        mean_row = used.iter().map(|u| u.0 as f64).sum::<f64>() / used.len() as f64;
-    }
+    let mean_row = mean(&used);
     // The profile's delays are whole (the baseline's own delay, a reference's, included);
     // the hypotheses add to the baseline's.
     let (own_lat, own_skew) = (plain.latency_s, plain.row_scan_skew_s_per_row);
@@ -1637,25 +1642,30 @@ fn decide_timing(
     })
 }
 
-/// The calibration refitted with `effects` in place, and its exact maps, when it lowers the
-/// held-out gap below that of `current` (the maps of `base` with `effects`); `None` keeps
-/// `base`.
+/// Refits the calibration of `base` with `effects` in place and keeps it, with its exact maps
+/// in `current` (the maps of `base` with `effects`), when it lowers the held-out gap; true when
+/// it did.
 fn gated_recalibrate(
-    base: &SensorModel,
+    base: &mut SensorModel,
+    current: &mut Vec<TaxelMap>,
     effects: &[SensorEffect],
     nominal: &SensorModel,
-    current: &[TaxelMap],
     data: &Data,
     config: &DiagnosisConfig,
-) -> Result<Option<(SensorModel, Vec<TaxelMap>)>> {
+) -> Result<bool> {
     let mut b = base.clone();
     recalibrate(&mut b, effects, nominal, data, config)?;
     if b == *base {
-        return Ok(None);
+        return Ok(false);
     }
     let maps = render(&b.with_all(effects), data.trace)?;
     let gap = |m: &[TaxelMap]| mean(&frame_gaps(m, data.measured, &data.holdout_frames));
-    Ok((gap(&maps) < gap(current)).then_some((b, maps)))
+    if gap(&maps) >= gap(current) {
+        return Ok(false);
+    }
+    *base = b;
+    *current = maps;
+    Ok(true)
 }
 
 /// What [`threshold_or_spread`] found.
@@ -2175,7 +2185,7 @@ fn verdict_text(
         ));
     }
     for c in confounded {
-        let names: Vec<String> = c.effects.iter().map(effect_text).collect();
+        let names: Vec<String> = c.effects.iter().map(SensorEffect::to_string).collect();
         s.push_str(&format!(
             " Confounded, not nothing: {} explain this recording alike ({}).",
             names.join(" or "),
@@ -2183,7 +2193,7 @@ fn verdict_text(
         ));
     }
     for a in alternatives {
-        let names: Vec<String> = a.effects.iter().map(effect_text).collect();
+        let names: Vec<String> = a.effects.iter().map(SensorEffect::to_string).collect();
         s.push_str(&format!(
             " Close alternative: {} fits almost as well (held-out {} against {}); {}.",
             names.join(" + "),
@@ -2193,30 +2203,6 @@ fn verdict_text(
         ));
     }
     s
-}
-
-/// An effect in a few words with its parameter in the units people read (`latency 35.0 ms`).
-pub(crate) fn effect_text(e: &SensorEffect) -> String {
-    match *e {
-        SensorEffect::Latency { seconds } => format!("latency {:.1} ms", 1e3 * seconds),
-        SensorEffect::RowScanSkew { seconds_per_row } => {
-            format!("row scan skew {:.2} ms/row", 1e3 * seconds_per_row)
-        }
-        SensorEffect::ContactSpread {
-            footprint_x_m,
-            footprint_y_m,
-        } => format!(
-            "contact spread {:.1} x {:.1} mm",
-            1e3 * footprint_x_m,
-            1e3 * footprint_y_m
-        ),
-        SensorEffect::DeadRow { row } => format!("dead row {row}"),
-        SensorEffect::DeadColumn { column } => format!("dead column {column}"),
-        SensorEffect::RandomFlips { rate } => format!("random flips {:.2} %", 100.0 * rate),
-        SensorEffect::ThresholdScale { factor } => format!("threshold x {factor:.2}"),
-        SensorEffect::Crosstalk { fraction } => format!("crosstalk {fraction:.3}"),
-        SensorEffect::Hysteresis { fraction } => format!("hysteresis {fraction:.2}"),
-    }
 }
 
 #[cfg(test)]

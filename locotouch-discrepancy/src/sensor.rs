@@ -150,6 +150,34 @@ impl SensorEffect {
     }
 }
 
+/// The effect in a few words, its parameter in the units people read: `latency 35.0 ms`,
+/// `row scan skew 1.50 ms/row`, `dead row 9`.
+impl std::fmt::Display for SensorEffect {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Self::Latency { seconds } => write!(f, "latency {:.1} ms", 1e3 * seconds),
+            Self::RowScanSkew { seconds_per_row } => {
+                write!(f, "row scan skew {:.2} ms/row", 1e3 * seconds_per_row)
+            }
+            Self::ContactSpread {
+                footprint_x_m,
+                footprint_y_m,
+            } => write!(
+                f,
+                "contact spread {:.1} x {:.1} mm",
+                1e3 * footprint_x_m,
+                1e3 * footprint_y_m
+            ),
+            Self::DeadRow { row } => write!(f, "dead row {row}"),
+            Self::DeadColumn { column } => write!(f, "dead column {column}"),
+            Self::RandomFlips { rate } => write!(f, "random flips {:.2} %", 100.0 * rate),
+            Self::ThresholdScale { factor } => write!(f, "threshold x {factor:.2}"),
+            Self::Crosstalk { fraction } => write!(f, "crosstalk {fraction:.3}"),
+            Self::Hysteresis { fraction } => write!(f, "hysteresis {fraction:.2}"),
+        }
+    }
+}
+
 impl SensorModel {
     /// The baseline (the paper's model).
     pub fn baseline() -> Self {
@@ -986,6 +1014,15 @@ mod tests {
         let e = SensorEffect::Latency { seconds: 0.015 };
         let json = serde_json::to_string(&e).unwrap();
         assert_eq!(json, r#"{"name":"latency","parameters":{"seconds":0.015}}"#);
+        // And in words for people.
+        assert_eq!(e.to_string(), "latency 15.0 ms");
+        assert_eq!(
+            SensorEffect::RowScanSkew {
+                seconds_per_row: 0.0015
+            }
+            .to_string(),
+            "row scan skew 1.50 ms/row"
+        );
         let back: SensorEffect = serde_json::from_str(&json).unwrap();
         assert_eq!(back, e);
         assert!(

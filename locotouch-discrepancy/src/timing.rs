@@ -220,9 +220,8 @@ pub(crate) fn row_delay_profile(
             (per_row, best(&all))
         })
         .collect();
-    let replicate_delays: Vec<Vec<Option<f64>>> =
-        replicates_out.iter().map(|r| r.0.clone()).collect();
-    let common: Vec<f64> = replicates_out.iter().map(|r| r.1).collect();
+    let (replicate_delays, common): (Vec<Vec<Option<f64>>>, Vec<f64>) =
+        replicates_out.into_iter().unzip();
     let sd = |xs: &[f64]| -> f64 {
         if xs.len() < 2 {
             return 0.0;

@@ -422,7 +422,7 @@ fn confusion_table() {
             };
             total += 1;
             right += usize::from(ok);
-            let params: Vec<String> = d.effects.iter().map(effect_in_words).collect();
+            let params: Vec<String> = d.effects.iter().map(SensorEffect::to_string).collect();
             let alternatives: Vec<String> = d
                 .alternatives
                 .iter()
@@ -431,7 +431,7 @@ fn confusion_table() {
                         "{} ({:.2} %)",
                         a.effects
                             .iter()
-                            .map(effect_in_words)
+                            .map(SensorEffect::to_string)
                             .collect::<Vec<_>>()
                             .join(" + "),
                         100.0 * a.holdout_gap
@@ -504,26 +504,4 @@ fn confusion_table() {
     }
     println!("right: {right} of {total}");
     assert_eq!(right, total);
-}
-
-/// An effect with its parameter in the units people read.
-fn effect_in_words(e: &SensorEffect) -> String {
-    match *e {
-        SensorEffect::Latency { seconds } => format!("latency {:.1} ms", 1e3 * seconds),
-        SensorEffect::RowScanSkew { seconds_per_row } => {
-            format!("row_scan_skew {:.2} ms/row", 1e3 * seconds_per_row)
-        }
-        SensorEffect::DeadRow { row } => format!("dead_row {row}"),
-        SensorEffect::DeadColumn { column } => format!("dead_column {column}"),
-        SensorEffect::RandomFlips { rate } => format!("random_flips {:.2} %", 100.0 * rate),
-        SensorEffect::ContactSpread {
-            footprint_x_m,
-            footprint_y_m,
-        } => format!(
-            "contact_spread {:.1} x {:.1} mm",
-            1e3 * footprint_x_m,
-            1e3 * footprint_y_m
-        ),
-        other => serde_json::to_string(&other).unwrap_or_default(),
-    }
 }
