@@ -128,9 +128,9 @@ fn profile_threshold(
     thresholds: &[f64],
 ) -> Result<(f64, f64)> {
     let mut renderer = SensorRenderer::new(model.clone())?;
-    let forces = renderer.render_forces(trace)?;
     let mut best = (model.threshold_n, f64::NEG_INFINITY);
     if model.hysteresis != 0.0 {
+        let forces = renderer.render_forces(trace)?;
         // A Schmitt band makes a reading depend on the one before: threshold the series.
         for &th in thresholds {
             let maps = renderer.maps_from_forces(&forces, th)?;
@@ -141,12 +141,13 @@ fn profile_threshold(
         }
         return Ok(best);
     }
-    // Without hysteresis a reading is `force > threshold` (0 on a dead line): sort the fit
-    // half's readings by force once and sweep the thresholds.
+    // Without hysteresis a reading is `force > threshold` (0 on a dead line), and only the fit
+    // half's frames are rendered: sort their readings by force once and sweep the thresholds.
+    let forces = renderer.render_forces_of(trace, frames)?;
     let mut live: Vec<(f64, bool)> = Vec::with_capacity(frames.len() * 256);
     let mut dead = Agreement::default();
-    for &k in frames {
-        for (t, (f, m)) in forces[k].iter().zip(measured[k].bits()).enumerate() {
+    for (&k, forces_k) in frames.iter().zip(&forces) {
+        for (t, (f, m)) in forces_k.iter().zip(measured[k].bits()).enumerate() {
             if renderer.is_dead(t) {
                 dead.count(false, *m);
             } else {

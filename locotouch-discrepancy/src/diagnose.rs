@@ -276,6 +276,67 @@ pub struct Dropped {
     pub reason: String,
 }
 
+/// The smallest effect of one kind that the recording could have shown beside the final model
+/// (against the sensor's noise alone: the final model's own maps with the effect, read through
+/// its flip rate, would pass the search's gates: the likelihood ratio above the last step's
+/// bootstrap critical value, and the held-out gain above twice its standard error).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorDetectionLimit {
+    /// The kind.
+    pub kind: EffectKind,
+    /// For a continuous kind: the smallest value that would show (the first of its search
+    /// grid that does, refined by four halvings towards the last that does not; for a contact
+    /// spread or threshold scale, one limit each way from the model's); `None` when none up
+    /// to [`SensorDetectionLimit::largest_tried`] would.
+    pub smallest: Option<SensorEffect>,
+    /// For a continuous kind: the largest (farthest) value tried.
+    pub largest_tried: Option<SensorEffect>,
+    /// For a dead row or column: the lines (1-based) whose death would show (the others carry
+    /// too little contact in this recording, or are dead in the model already).
+    pub lines: Vec<usize>,
+}
+
+impl std::fmt::Display for SensorDetectionLimit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.kind, &self.smallest, &self.largest_tried) {
+            (EffectKind::DeadRow | EffectKind::DeadColumn, _, _) => {
+                let what = if self.kind == EffectKind::DeadRow {
+                    "a dead row"
+                } else {
+                    "a dead column"
+                };
+                if self.lines.is_empty() {
+                    write!(f, "{what} nowhere")
+                } else {
+                    write!(f, "{what} at {}", line_ranges(&self.lines))
+                }
+            }
+            (_, Some(e), _) => write!(f, "{e}"),
+            (_, None, Some(e)) => write!(f, "no {} up to {e}", e.name()),
+            (k, None, None) => write!(f, "no {k:?}"),
+        }
+    }
+}
+
+/// "1-3, 5, 9-12" for sorted 1-based lines.
+fn line_ranges(lines: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        let mut j = i;
+        while j + 1 < lines.len() && lines[j + 1] == lines[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j == i {
+            lines[i].to_string()
+        } else {
+            format!("{}-{}", lines[i], lines[j])
+        });
+        i = j + 1;
+    }
+    parts.join(", ")
+}
+
 /// An explanation that fits almost as well as the one named, and why it was not taken.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Alternative {
@@ -374,6 +435,10 @@ pub struct Diagnosis {
     /// Explanations this recording cannot tell apart, reported together.
     #[serde(default)]
     pub confounded: Vec<Confounded>,
+    /// Per kind not named, the smallest effect this recording could have shown (so that
+    /// "nothing more" has a number).
+    #[serde(default)]
+    pub detection_limits: Vec<SensorDetectionLimit>,
     /// The residual of the final model (held-out half).
     pub residual_after: Residual,
     /// The residual of the baseline (held-out half).
@@ -880,6 +945,8 @@ pub fn diagnose_with_progress(
         })
         .collect();
 
+    // The last step's critical value, for the detection limits.
+    let mut last_critical = CHI2_1_P001;
     for step_index in 0..config.max_effects {
         progress(Progress::new(
             "search for an effect",
@@ -921,6 +988,7 @@ pub fn diagnose_with_progress(
         // the current model (grid values only; refinement adds little).
         let critical =
             bootstrap_critical(&model, &current, &data, &all, config.bootstrap, &mut rng);
+        last_critical = critical;
         for (kind, mut tried) in all {
             let Some(i) = (0..tried.len()).max_by(|&a, &b| tried[a].lr.total_cmp(&tried[b].lr))
             else {
@@ -1077,11 +1145,18 @@ pub fn diagnose_with_progress(
     // is removed in turn (the others and the calibration in place) and kept when the held-out
     // gap rises by more than twice its standard error. The weakest failing one goes first.
     let mut dropped = Vec::new();
+    // A skew kept because the held-out rows' own delays rise stays: that slope, which only a
+    // skew predicts, is its held-out evidence (the gap gains little from it on a contact a few
+    // rows wide). Its removal is not refitted.
+    let skew_evidenced = row_delay_profile.as_ref().is_some_and(|p| p.rises(SLOPE_Z));
     loop {
         // Each removal is refitted in parallel; they are compared in effect order.
         let removals = (0..effects.len())
             .into_par_iter()
             .map(|i| {
+                if skew_evidenced && is_skew(&effects[i]) {
+                    return Ok(None);
+                }
                 let mut others: Vec<SensorEffect> = effects
                     .iter()
                     .enumerate()
@@ -1113,17 +1188,15 @@ pub fn diagnose_with_progress(
                 }
                 let without = render(&base.with_all(&others), trace)?;
                 let (gain, se) = paired_gain(&without, &current, &data);
-                Ok((gain, se, others, base))
+                Ok(Some((gain, se, others, base)))
             })
             .collect::<Result<Vec<_>>>()?;
         let mut weakest: Option<(usize, f64, f64, Vec<SensorEffect>, SensorModel)> = None;
-        // A skew kept because the held-out rows' own delays rise stays: that slope, which
-        // only a skew predicts, is its held-out evidence (the gap gains little from it on a
-        // contact a few rows wide).
-        let skew_evidenced = row_delay_profile.as_ref().is_some_and(|p| p.rises(SLOPE_Z));
-        for (i, (gain, se, others, base)) in removals.into_iter().enumerate() {
+        for (i, removal) in removals.into_iter().enumerate() {
+            let Some((gain, se, others, base)) = removal else {
+                continue;
+            };
             if gain <= 2.0 * se
-                && !(skew_evidenced && is_skew(&effects[i]))
                 && weakest
                     .as_ref()
                     .is_none_or(|w| gain - 2.0 * se < w.1 - 2.0 * w.2)
@@ -1294,6 +1367,17 @@ pub fn diagnose_with_progress(
         c.rejected_gap = calibration_rejected_gap;
         c
     });
+    let detection_limits = detection_limits(
+        &model,
+        &current,
+        &effects,
+        &library,
+        &data,
+        rows,
+        rate_hz,
+        last_critical,
+        row_delay_profile.as_ref(),
+    )?;
     let verdict = verdict_text(
         &effects,
         gap_before,
@@ -1308,6 +1392,7 @@ pub fn diagnose_with_progress(
         &alternatives,
         row_delay_profile.as_ref(),
         &confounded,
+        &detection_limits,
     );
     Ok(Diagnosis {
         gap_before,
@@ -1327,12 +1412,203 @@ pub fn diagnose_with_progress(
         alternatives,
         row_delay_profile,
         confounded,
+        detection_limits,
         residual_after,
         residual_before,
         calibration,
         model,
         verdict,
     })
+}
+
+/// Per kind of `library` not among `effects`, the smallest effect the recording could have
+/// shown beside `model` (whose maps are `current`), against the sensor's noise alone.
+///
+/// A recording made by `model` with the effect (`truth`) reads each reading as `truth` says
+/// with probability 1 - p (p the flip rate). A candidate of the search differs from `current`
+/// in some readings; where `truth` agrees with the candidate, the expected fit-half likelihood
+/// ratio gains 2 (1 - 2p) ln((1 - p) / p), where it agrees with `current` it loses as much, and
+/// the held-out gain per frame moves by (1 - 2p) / taxels (with the flips' binomial noise). The
+/// candidates are those the search would try: its grid values, and the truth's own value
+/// where the grid's best is not its first (the search refines only between grid neighbours).
+/// An effect shows when the best candidate's ratio exceeds `critical` (the last step's
+/// bootstrap value) and its gain twice its standard error. A row scan skew's limit is at least
+/// what the rows' delay `profile` (when a timing effect was found) lets a skew be told from a
+/// latency by; without one, the search's alone.
+#[allow(clippy::too_many_arguments)] // one call site; the diagnosis's state
+fn detection_limits(
+    model: &SensorModel,
+    current: &[TaxelMap],
+    effects: &[SensorEffect],
+    library: &[EffectKind],
+    data: &Data,
+    rows: usize,
+    rate_hz: f64,
+    critical: f64,
+    profile: Option<&RowDelayProfile>,
+) -> Result<Vec<SensorDetectionLimit>> {
+    let p = model.flip_rate.clamp(1e-4, 0.49);
+    let w = 1.0 - 2.0 * p;
+    let per_reading_lr = 2.0 * w * ((1.0 - p) / p).ln();
+    let taxels = data.taxels as f64;
+    // (net agreement with the candidate over `current`, readings the candidate changes) of
+    // frame k.
+    let tally = |k: usize, cand: &[TaxelMap], truth: &[TaxelMap]| -> (f64, f64) {
+        let (mut net, mut changed) = (0i64, 0i64);
+        for ((c, cur), t) in cand[k]
+            .bits()
+            .iter()
+            .zip(current[k].bits())
+            .zip(truth[k].bits())
+        {
+            if c != cur {
+                changed += 1;
+                net += if t == c { 1 } else { -1 };
+            }
+        }
+        (net as f64, changed as f64)
+    };
+    // (expected LR, whether the candidate passes both gates) against a recording of `truth`.
+    let judge = |cand: &[TaxelMap], truth: &[TaxelMap]| -> (f64, bool) {
+        let net_fit: f64 = data
+            .fit_frames
+            .iter()
+            .map(|&k| tally(k, cand, truth).0)
+            .sum();
+        let lr = per_reading_lr * net_fit;
+        let (gains, changed): (Vec<f64>, Vec<f64>) = data
+            .holdout_frames
+            .iter()
+            .map(|&k| {
+                let (net, ch) = tally(k, cand, truth);
+                (w * net / taxels, ch / taxels)
+            })
+            .unzip();
+        let n = gains.len().max(1) as f64;
+        let var = sd(&gains).powi(2) + 4.0 * p * (1.0 - p) * mean(&changed) / taxels;
+        (lr, lr > critical && mean(&gains) > 2.0 * (var / n).sqrt())
+    };
+    let l0 = counts(current, data.measured, &data.fit_frames).log_likelihood();
+    let named = |k: EffectKind| effects.iter().any(|e| EffectKind::of(e) == k);
+    let mut timeline = None;
+    let mut out = Vec::new();
+    for &kind in library {
+        match kind {
+            EffectKind::RandomFlips => continue,
+            EffectKind::DeadRow | EffectKind::DeadColumn => {
+                // The search tries every line: a dead line shows when its own candidate passes.
+                let mut lines = Vec::new();
+                for (x, e) in kind.grid(model, rows, data.cols, rate_hz) {
+                    if effects.contains(&e) {
+                        continue;
+                    }
+                    let r = data.rendered(model, current, l0, e, x, None)?;
+                    if judge(&r.maps, &r.maps).1 {
+                        lines.push(x as usize);
+                    }
+                }
+                lines.sort_unstable();
+                out.push(SensorDetectionLimit {
+                    kind,
+                    smallest: None,
+                    largest_tried: None,
+                    lines,
+                });
+                continue;
+            }
+            _ if named(kind) => continue,
+            _ => {}
+        }
+        if is_timing_kind(kind) && timeline.is_none() {
+            timeline = Some(timeline_of(
+                model,
+                data,
+                rows,
+                rate_hz,
+                8.0 + 0.4 * rows.saturating_sub(1) as f64,
+            )?);
+        }
+        let tl = timeline.as_ref();
+        let grid = kind.grid(model, rows, data.cols, rate_hz);
+        // One side of the model's value, or both (a spread or threshold scale widens or
+        // narrows): each searched from the model's value outwards.
+        let two_sided = matches!(kind, EffectKind::ContactSpread | EffectKind::ThresholdScale);
+        let sides: Vec<Vec<(f64, SensorEffect)>> = if two_sided {
+            let mut below: Vec<_> = grid.iter().filter(|(x, _)| *x < 1.0).copied().collect();
+            below.reverse();
+            let above: Vec<_> = grid.iter().filter(|(x, _)| *x > 1.0).copied().collect();
+            vec![below, above]
+        } else {
+            vec![grid]
+        };
+        let neutral = if two_sided { 1.0 } else { 0.0 };
+        for side in sides {
+            let Some(&(_, largest)) = side.last() else {
+                continue;
+            };
+            // The side's grid renders, in order, as far as needed.
+            let mut renders: Vec<Vec<TaxelMap>> = Vec::new();
+            let mut smallest = None;
+            for (i, &(x, e)) in side.iter().enumerate() {
+                renders.push(data.rendered(model, current, l0, e, x, tl)?.maps);
+                if !judge(&renders[i], &renders[i]).1 {
+                    continue;
+                }
+                // Between the last grid value that did not show (or none at all) and this
+                // one, four halvings; the truth there judged by the candidates the search
+                // would have.
+                let mut lo = i.checked_sub(1).map_or(neutral, |j| side[j].0);
+                let (mut hi, mut best) = (x, e);
+                if let Some(&(xn, next)) = side.get(i + 1) {
+                    renders.push(data.rendered(model, current, l0, next, xn, tl)?.maps);
+                }
+                for _ in 0..4 {
+                    let mid = 0.5 * (lo + hi);
+                    let Some(m) = kind.at(mid, model) else {
+                        lo = mid;
+                        continue;
+                    };
+                    let truth = data.rendered(model, current, l0, m, mid, tl)?.maps;
+                    let (best_grid, (_, grid_passes)) = renders
+                        .iter()
+                        .map(|c| judge(c, &truth))
+                        .enumerate()
+                        .max_by(|a, b| a.1.0.total_cmp(&b.1.0))
+                        .unwrap_or((0, (f64::NEG_INFINITY, false)));
+                    let refined_passes = best_grid > 0 && judge(&truth, &truth).1;
+                    if grid_passes || refined_passes {
+                        (hi, best) = (mid, m);
+                    } else {
+                        lo = mid;
+                    }
+                }
+                // A skew beside a latency is kept only when the held-out rows' delays rise
+                // by SLOPE_Z standard errors: that is its limit where it is larger.
+                if let (SensorEffect::RowScanSkew { seconds_per_row }, Some(p)) = (best, profile) {
+                    let by_profile = SLOPE_Z * p.slope_se_s_per_row;
+                    if by_profile > seconds_per_row {
+                        best = SensorEffect::RowScanSkew {
+                            seconds_per_row: by_profile,
+                        };
+                    }
+                }
+                smallest = Some(best);
+                break;
+            }
+            out.push(SensorDetectionLimit {
+                kind,
+                smallest,
+                largest_tried: Some(largest),
+                lines: Vec::new(),
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Whether a kind is a timing effect's (latency or row scan skew).
+fn is_timing_kind(k: EffectKind) -> bool {
+    matches!(k, EffectKind::Latency | EffectKind::RowScanSkew)
 }
 
 /// How many standard errors the held-out rows' delay slope must rise for a row scan skew to
@@ -1364,10 +1640,7 @@ fn timeline_of(
 
 /// Whether an effect is a timing effect (latency or row scan skew).
 fn is_timing(e: &SensorEffect) -> bool {
-    matches!(
-        e,
-        SensorEffect::Latency { .. } | SensorEffect::RowScanSkew { .. }
-    )
+    is_timing_kind(EffectKind::of(e))
 }
 
 /// The timing effects decided: the effects with them in place, the steps parallel to them,
@@ -2066,6 +2339,7 @@ fn verdict_text(
     alternatives: &[Alternative],
     profile: Option<&RowDelayProfile>,
     confounded: &[Confounded],
+    limits: &[SensorDetectionLimit],
 ) -> String {
     let pct = |x: f64| format!("{:.2} %", 100.0 * x);
     let mut s = String::new();
@@ -2200,6 +2474,13 @@ fn verdict_text(
             pct(a.holdout_gap),
             pct(a.named_holdout_gap),
             a.reason
+        ));
+    }
+    if !limits.is_empty() {
+        let l: Vec<String> = limits.iter().map(ToString::to_string).collect();
+        s.push_str(&format!(
+            " Detectable here beside this model (against sensor noise alone): {}.",
+            l.join("; ")
         ));
     }
     s

@@ -98,7 +98,7 @@ mod timing;
 pub use calibrate::{Calibration, CalibrationConfig, calibrate};
 pub use diagnose::{
     Alternative, Confounded, Diagnosis, DiagnosisConfig, Dropped, EffectKind, Progress, Rejected,
-    Residual, Step, diagnose, diagnose_with_progress,
+    Residual, SensorDetectionLimit, Step, diagnose, diagnose_with_progress,
 };
 #[cfg(feature = "dynamics")]
 pub use dynamics::{

@@ -558,15 +558,39 @@ impl SensorRenderer {
         self.render_forces_with(trace, None)
     }
 
+    /// [`SensorRenderer::render_forces`] of the frames `frames` alone (indices into the
+    /// trace, in that order): the same forces, bit for bit, where a fit reads only some frames.
+    pub fn render_forces_of(&self, trace: &WorldTrace, frames: &[usize]) -> Result<Vec<Vec<f64>>> {
+        if let Some(&k) = frames.iter().find(|&&k| k >= trace.t_s.len()) {
+            return Err(invalid(
+                "frames",
+                k as f64,
+                "a frame index must be below the trace's frame count",
+            ));
+        }
+        let times: Vec<f64> = frames.iter().map(|&k| trace.t_s[k]).collect();
+        self.forces_at_times(trace, &times, None)
+    }
+
     fn render_forces_with(
         &self,
         trace: &WorldTrace,
         timeline: Option<&ForceTimeline>,
     ) -> Result<Vec<Vec<f64>>> {
-        const FRAMES_PER_TASK: usize = 32;
         let timeline = timeline.filter(|tl| tl.has_footprint_of(&self.model));
-        let chunks = trace
-            .t_s
+        self.forces_at_times(trace, &trace.t_s, timeline)
+    }
+
+    /// [`SensorRenderer::frame_forces`] of frames read at `times`, in parallel chunks, each
+    /// chunk on its own copy of the renderer (a frame's forces depend on its time alone).
+    fn forces_at_times(
+        &self,
+        trace: &WorldTrace,
+        times: &[f64],
+        timeline: Option<&ForceTimeline>,
+    ) -> Result<Vec<Vec<f64>>> {
+        const FRAMES_PER_TASK: usize = 32;
+        let chunks = times
             .par_chunks(FRAMES_PER_TASK)
             .map(|times| {
                 let mut renderer = self.clone();
@@ -887,6 +911,27 @@ mod tests {
             1,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn forces_of_some_frames_are_those_frames_of_the_whole_render() {
+        let trace = trace();
+        let model = SensorModel {
+            latency_s: 0.013,
+            row_scan_skew_s_per_row: 0.0017,
+            crosstalk: 0.05,
+            ..SensorModel::baseline()
+        };
+        let mut renderer = SensorRenderer::new(model).unwrap();
+        let all = renderer.render_forces(&trace).unwrap();
+        let frames: Vec<usize> = (0..trace.len()).filter(|k| (k / 37) % 2 == 1).collect();
+        let some = renderer.render_forces_of(&trace, &frames).unwrap();
+        assert_eq!(some.len(), frames.len());
+        for (&k, f) in frames.iter().zip(&some) {
+            assert_eq!(f, &all[k], "frame {k}");
+        }
+        assert!(some.iter().flatten().any(|f| *f > 0.0));
+        assert!(renderer.render_forces_of(&trace, &[trace.len()]).is_err());
     }
 
     #[test]

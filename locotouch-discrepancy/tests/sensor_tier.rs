@@ -342,3 +342,51 @@ fn a_pure_latency_is_not_read_as_a_scan_skew_and_the_skew_is_reported_beside_it(
     assert!(alt.reason.contains("do not rise"), "{}", alt.reason);
     assert!(at_floor(&d), "{}", d.verdict);
 }
+
+#[test]
+fn a_healthy_recording_states_its_detection_limits_and_an_effect_above_them_is_named() {
+    let d = run(&SensorModel::baseline(), 31, &EffectKind::ALL);
+    assert!(d.effects.is_empty(), "{}", d.verdict);
+    println!("{}", d.verdict);
+    assert!(d.verdict.contains("Detectable here"), "{}", d.verdict);
+    let limit = |k: EffectKind| d.detection_limits.iter().find(|l| l.kind == k).unwrap();
+    // A latency of a few frames shows on a 6 s recording at 100 Hz.
+    let Some(SensorEffect::Latency { seconds }) = limit(EffectKind::Latency).smallest else {
+        panic!("no latency limit: {}", d.verdict);
+    };
+    assert!(seconds > 0.0 && seconds <= 0.03, "{seconds}");
+    // The cylinder rolls over the middle of the skin: a dead line there shows; some lines
+    // stay detectable and the list is sorted, 1-based, within the grid.
+    for kind in [EffectKind::DeadRow, EffectKind::DeadColumn] {
+        let lines = &limit(kind).lines;
+        assert!(!lines.is_empty(), "{kind:?}: {}", d.verdict);
+        assert!(lines.windows(2).all(|w| w[0] < w[1]) && lines[0] >= 1);
+    }
+    assert!(limit(EffectKind::DeadRow).lines.iter().all(|r| *r <= 17));
+    assert!(limit(EffectKind::DeadColumn).lines.iter().all(|c| *c <= 13));
+    // Twice the stated latency limit, hidden in a recording of the same motion, is named.
+    let hidden = SensorEffect::Latency {
+        seconds: 2.0 * seconds,
+    };
+    let found = run(&SensorModel::baseline().with(&hidden), 31, &EffectKind::ALL);
+    println!(
+        "REJ {:?} steps {:?} dropped {:?}",
+        found.rejected, found.steps, found.dropped
+    );
+    assert_eq!(names(&found), ["latency"], "{}", found.verdict);
+    // Well below it, nothing is named.
+    let faint = SensorEffect::Latency {
+        seconds: 0.4 * seconds,
+    };
+    let missed = run(&SensorModel::baseline().with(&faint), 31, &EffectKind::ALL);
+    assert!(missed.effects.is_empty(), "{}", missed.verdict);
+    // A named kind states no limit of its own.
+    assert!(
+        found
+            .detection_limits
+            .iter()
+            .all(|l| l.kind != EffectKind::Latency),
+        "{:?}",
+        found.detection_limits
+    );
+}

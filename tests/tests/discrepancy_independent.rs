@@ -387,9 +387,9 @@ fn confusion_table() {
     let mut right = 0;
     let mut total = 0;
     println!(
-        "| skin | hidden | named (parameters) | close alternatives | unexplained | calibration (footprint x, y; threshold) | held-out gap: nominal -> calibrated -> final (noise + model-form floor) | s | right |"
+        "| skin | hidden | named (parameters) | close alternatives | detectable beside it (noise alone) | unexplained | calibration (footprint x, y; threshold) | held-out gap: nominal -> calibrated -> final (noise + model-form floor) | s | right |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     // `CASE=<part of a case's name>[|<another>...]` and `SKIN=hertz|gauss|foam|punch` run a
     // part of the table.
     let only = std::env::var("CASE").ok();
@@ -438,6 +438,7 @@ fn confusion_table() {
                     )
                 })
                 .collect();
+            let limits: Vec<String> = d.detection_limits.iter().map(|l| l.to_string()).collect();
             let cal = d.calibration.as_ref().map_or("reference".to_string(), |c| {
                 format!(
                     "{:.2}, {:.2}; {:.2}{}",
@@ -456,7 +457,7 @@ fn confusion_table() {
                 .as_ref()
                 .map_or(f64::NAN, |c| c.gap_calibrated);
             println!(
-                "| {skin_name} | {} | {} | {} | {} | {cal} | {:.2} -> {:.2} -> {:.2} % ({:.2} + {:.2}) | {secs:.0} | {} |",
+                "| {skin_name} | {} | {} | {} | {} | {} | {cal} | {:.2} -> {:.2} -> {:.2} % ({:.2} + {:.2}) | {secs:.0} | {} |",
                 c.name,
                 if params.is_empty() {
                     "-".to_string()
@@ -468,6 +469,7 @@ fn confusion_table() {
                 } else {
                     alternatives.join("; ")
                 },
+                limits.join("; "),
                 d.unexplained,
                 100.0 * d.gap_before,
                 100.0 * gap_cal,
