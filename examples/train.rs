@@ -24,7 +24,7 @@ use locotouch_env::training::{
 };
 use locotouch_gait::Symmetry;
 use locotouch_policy::{
-    ActorCriticConfig, PpoConfig, Runner, RunnerConfig, Threads, VecEnv, read_csv,
+    ActorCriticConfig, PpoConfig, Runner, RunnerConfig, SymmetryConfig, Threads, VecEnv, read_csv,
 };
 
 type Error = Box<dyn std::error::Error>;
@@ -43,6 +43,18 @@ enum SymmetryArg {
     Adaptive,
     /// gamma_sym = 1 (the paper's symmetry baseline).
     Constant,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
+enum MirrorArg {
+    /// No left-right symmetry in the update.
+    Off,
+    /// Every mini-batch doubled with its mirror image (rsl_rl's data augmentation).
+    Augment,
+    /// A mirror loss on the actor's mean actions.
+    Loss,
+    /// Both.
+    Both,
 }
 
 #[derive(Parser, Debug)]
@@ -65,6 +77,15 @@ struct Args {
     /// with --resume.
     #[arg(long, value_enum, default_value = "adaptive")]
     symmetry: SymmetryArg,
+    /// Left-right symmetry in the PPO update (the Go1's left and right are alike and no
+    /// reward tells them apart): `augment` doubles every mini-batch with its mirror image,
+    /// `loss` adds a mirror loss, `both` does both (`locotouch_env::training::mirror`); ignored
+    /// with --resume.
+    #[arg(long, value_enum, default_value = "off")]
+    mirror: MirrorArg,
+    /// Weight of the mirror loss with `--mirror loss|both` (ignored with --resume).
+    #[arg(long, default_value_t = 1.0)]
+    mirror_loss_coef: f32,
     /// Worlds stepped together (ignored with --resume).
     #[arg(long, default_value_t = 256)]
     envs: usize,
@@ -128,6 +149,14 @@ fn recipe(args: &Args) -> TrainRecipe {
         },
         ppo: PpoConfig {
             steps_per_env: args.steps_per_env,
+            symmetry: SymmetryConfig {
+                augment: matches!(args.mirror, MirrorArg::Augment | MirrorArg::Both),
+                mirror_loss_coef: if matches!(args.mirror, MirrorArg::Loss | MirrorArg::Both) {
+                    args.mirror_loss_coef
+                } else {
+                    0.0
+                },
+            },
             ..PpoConfig::default()
         },
         warm_start_from: args.init_from.as_ref().map(|p| p.display().to_string()),
@@ -172,6 +201,12 @@ fn main() -> Result<(), Error> {
         progress: true,
     };
     let mut runner = Runner::ppo(env, recipe.policy.clone(), recipe.ppo.clone(), config)?;
+    if recipe.ppo.symmetry.enabled() {
+        runner
+            .algorithm
+            .ppo
+            .set_mirror(locotouch_env::training::mirror(&recipe.env)?)?;
+    }
     if let Some(dir) = &args.init_from {
         let source = TrainRecipe::load(dir)?;
         let net = load_actor_critic(&source, &dir.join("ppo_last.safetensors"))?;

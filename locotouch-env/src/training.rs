@@ -30,10 +30,12 @@
 use locotouch_policy::{ActorCritic, PolicyError, StepBuffers, Threads, VecEnv};
 use serde::{Deserialize, Serialize};
 
+use crate::action::NUM_JOINTS;
 use crate::batch::{BatchEnv, BatchStep, EpisodeEnd, StepOut};
 use crate::commands::Curriculum;
 use crate::env::{EnvConfig, NUM_REWARD_TERMS, Termination};
 use crate::error::{EnvError, Result};
+use locotouch_gait::Leg;
 
 /// How the batch is built for training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -643,6 +645,108 @@ pub fn input_blocks(env: &EnvConfig, critic: bool) -> Vec<(&'static str, usize)>
         blocks.push(("privileged", crate::PRIVILEGED_CRITIC_DIM));
     }
     blocks
+}
+
+/// The left-right mirror of `env`'s actor and critic observations and of its actions, for
+/// PPO's symmetry (`locotouch_policy::PpoConfig::symmetry`, given with
+/// `locotouch_policy::Ppo::set_mirror`): the robot mirrored about its sagittal (x-z) plane.
+///
+/// Legs swap sides (FR and FL, RR and RL: [`locotouch_gait::Leg::mirrored`]) and a hip
+/// (abduction) angle changes sign, thigh and calf do not (the default pose is mirror-symmetric,
+/// so positions relative to it mirror alike); a polar vector (position, linear velocity,
+/// gravity) loses its y sign, an axial one (angular velocity) its x and z signs; a quaternion
+/// (w, x, y, z) becomes (w, -x, y, -z); the command's lateral speed and yaw rate change sign;
+/// the privileged block's feet swap. Every reward of the task is the same for a world and its
+/// mirror image, so a transition's mirror is a transition of the same task (up to the
+/// solver's fixed order over the legs: about 1e-3 after a step, see the tests).
+pub fn mirror(env: &EnvConfig) -> Result<locotouch_policy::Mirror> {
+    use locotouch_policy::SignedPermutation as Sp;
+    let h = env.observation.history;
+    let signs = |negate: &[bool]| Sp::new((0..negate.len()).collect(), negate.to_vec());
+    let (polar, axial) = ([false, true, false], [true, false, true]);
+    // Joints: out[leg, j] = in[mirrored leg, j], the hip negated.
+    let joints = {
+        let mut source = Vec::with_capacity(NUM_JOINTS);
+        let mut negate = Vec::with_capacity(NUM_JOINTS);
+        for leg in Leg::ALL {
+            for j in 0..3 {
+                source.push(3 * leg.mirrored().index() + j);
+                negate.push(j == 0);
+            }
+        }
+        Sp::new(source, negate)
+    };
+    let joints = joints.map_err(mirror_err)?;
+    let per_leg = |x: usize| -> Result<Sp> {
+        // Per-leg values (one each, FR FL RR RL), `x` groups of them.
+        let mut source = Vec::new();
+        for g in 0..x {
+            source.extend(Leg::ALL.iter().map(|l| 4 * g + l.mirrored().index()));
+        }
+        Sp::new(source, vec![false; 4 * x]).map_err(mirror_err)
+    };
+    let repeat = |m: Sp| Sp::concat(&vec![m; h]);
+    let mut proprio = Vec::new();
+    for (name, _) in crate::observation::PROPRIO_TERMS {
+        let frame = match name {
+            "command" => signs(&[false, true, true]),
+            "base_ang_vel" => signs(&axial),
+            "projected_gravity" => signs(&polar),
+            "joint_pos" | "joint_vel" | "last_action" => Ok(joints.clone()),
+            other => {
+                return Err(EnvError::Model(format!(
+                    "mirror: no rule for the proprioceptive term `{other}`"
+                )));
+            }
+        }
+        .map_err(mirror_err)?;
+        proprio.push(repeat(frame));
+    }
+    let proprio = Sp::concat(&proprio);
+    let object_frame = Sp::concat(&[
+        signs(&polar).map_err(mirror_err)?,
+        signs(&polar).map_err(mirror_err)?,
+        signs(&[false, true, false, true]).map_err(mirror_err)?,
+        signs(&axial).map_err(mirror_err)?,
+    ]);
+    let object = repeat(object_frame);
+    let privileged = Sp::concat(&[
+        signs(&polar).map_err(mirror_err)?,
+        Sp::identity(1),
+        per_leg(3)?,
+    ]);
+    let of = |critic: bool| -> Result<Sp> {
+        let mut parts = Vec::new();
+        for (name, width) in input_blocks(env, critic) {
+            let m = match name {
+                "proprio" => proprio.clone(),
+                "object" => object.clone(),
+                "privileged" => privileged.clone(),
+                other => {
+                    return Err(EnvError::Model(format!(
+                        "mirror: no rule for the input block `{other}`"
+                    )));
+                }
+            };
+            if m.len() != width {
+                return Err(EnvError::Model(format!(
+                    "mirror: block `{name}` is {width} wide, its mirror {}",
+                    m.len()
+                )));
+            }
+            parts.push(m);
+        }
+        Ok(Sp::concat(&parts))
+    };
+    Ok(locotouch_policy::Mirror {
+        actor_obs: of(false)?,
+        critic_obs: of(true)?,
+        actions: joints,
+    })
+}
+
+fn mirror_err(e: locotouch_policy::PolicyError) -> EnvError {
+    EnvError::Model(format!("mirror: {e}"))
 }
 
 /// What [`warm_start`] carried over.

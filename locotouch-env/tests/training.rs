@@ -328,3 +328,114 @@ fn a_teacher_warm_started_from_a_locomotion_policy_acts_as_it_did_until_trained(
         before.actor.layers[0].weight.value
     );
 }
+
+/// Two worlds, each the other's mirror image (the object's lateral offset and yaw, the
+/// command's lateral speed and yaw rate negated), noise and pushes off.
+fn mirrored_pair(base: EnvConfig) -> (locotouch_env::TransportEnv, locotouch_env::TransportEnv) {
+    let mut a = base;
+    a.observation.add_noise = false;
+    a.randomization.joint_offset_rad = 0.0;
+    a.randomization.spawn_speed_m_s = 0.0;
+    a.randomization.spawn_rpy_rad = [[0.0; 2]; 3];
+    a.randomization.spawn_ang_vel_rad_s = [[0.0; 2]; 3];
+    a.pushes.robot_interval_s = [1e6, 1e6];
+    a.pushes.object_interval_s = [1e6, 1e6];
+    a.observations.critic_privileged = true;
+    a.objects.y_m = [0.03, 0.03];
+    a.objects.yaw_rad = [0.3, 0.3];
+    let mut b = a.clone();
+    b.objects.y_m = [-0.03, -0.03];
+    b.objects.yaw_rad = [-0.3, -0.3];
+    let mut ea = locotouch_env::TransportEnv::new(a, 7).unwrap();
+    let mut eb = locotouch_env::TransportEnv::new(b, 7).unwrap();
+    ea.reset(None).unwrap();
+    eb.reset(None).unwrap();
+    (ea, eb)
+}
+
+/// The largest difference between the mirror of `a`'s observations and `b`'s (actor,
+/// critic) after `steps` steps of `a` under smooth random actions and of `b` under their
+/// image by `action_map`, and the largest relative difference of their rewards.
+fn mirror_gap(
+    base: &EnvConfig,
+    mirror: &locotouch_policy::Mirror,
+    action_map: &locotouch_policy::SignedPermutation,
+    steps: usize,
+) -> (f32, f32, f32) {
+    use rand::{Rng, SeedableRng};
+    let (mut a, mut b) = mirrored_pair(base.clone());
+    let command = [0.4f32, 0.2, 0.5];
+    let mirrored_command = [0.4f32, -0.2, -0.5];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut act = [0.0f32; 12];
+    let mut act_b = [0.0f32; 12];
+    let mut reward_gap = 0.0f32;
+    for t in 0..steps {
+        a.set_command(command);
+        b.set_command(mirrored_command);
+        for (j, x) in act.iter_mut().enumerate() {
+            let k = 0.15 * (t as f32 * 0.3).sin() * if j % 3 == 1 { 1.0 } else { 0.5 };
+            *x = k + rng.random_range(-0.25..0.25);
+        }
+        action_map.apply(&act, &mut act_b);
+        let ra = a.step(&act).unwrap();
+        let rb = b.step(&act_b).unwrap();
+        reward_gap = reward_gap.max((ra.reward - rb.reward).abs() / ra.reward.abs().max(1.0));
+    }
+    a.set_command(command);
+    b.set_command(mirrored_command);
+    let gap = |write: &dyn Fn(&locotouch_env::TransportEnv, &mut Vec<f32>),
+               map: &locotouch_policy::SignedPermutation| {
+        let (mut xa, mut xb) = (Vec::new(), Vec::new());
+        write(&a, &mut xa);
+        write(&b, &mut xb);
+        let mut m = vec![0.0; xa.len()];
+        map.apply(&xa, &mut m);
+        m.iter()
+            .zip(&xb)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    };
+    let actor = gap(
+        &|e, v| {
+            v.resize(e.actor_dim(), 0.0);
+            e.write_actor(v).unwrap();
+        },
+        &mirror.actor_obs,
+    );
+    let critic = gap(
+        &|e, v| {
+            v.resize(e.critic_dim(), 0.0);
+            e.write_critic(v).unwrap();
+        },
+        &mirror.critic_obs,
+    );
+    (actor, critic, reward_gap)
+}
+
+#[test]
+fn the_mirror_maps_a_world_onto_its_mirror_image() {
+    for base in [EnvConfig::teacher(), EnvConfig::locomotion_only()] {
+        let mut cfg = base.clone();
+        cfg.observations.critic_privileged = true;
+        let mirror = locotouch_env::training::mirror(&cfg).unwrap();
+        let (a, _) = mirrored_pair(cfg.clone());
+        let mirror = mirror.validated(a.actor_dim(), a.critic_dim(), 12).unwrap();
+        // Once the history holds only the commands set (the reset's own command, drawn alike
+        // in both, leaves it after `history` steps), the two worlds are each other's image
+        // up to the solver's fixed order over the legs.
+        let steps = cfg.observation.history + 1;
+        let (actor, critic, reward) = mirror_gap(&cfg, &mirror, &mirror.actions, steps);
+        assert!(actor < 0.03 && critic < 0.03, "{actor} {critic}");
+        // Every reward of the task is the same for a world and its image.
+        assert!(reward < 5e-3, "{reward}");
+        // The same worlds with the hips' signs left out of the action's image part at once.
+        let no_hip_sign = locotouch_policy::SignedPermutation::new(
+            mirror.actions.source().to_vec(),
+            vec![false; 12],
+        )
+        .unwrap();
+        let (wrong, _, _) = mirror_gap(&cfg, &mirror, &no_hip_sign, steps);
+        assert!(wrong > 5.0 * actor.max(1e-3), "{wrong} against {actor}");
+    }
+}

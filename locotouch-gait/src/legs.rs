@@ -51,6 +51,17 @@ impl Leg {
     pub const fn is_right(self) -> bool {
         matches!(self, Leg::FR | Leg::RR)
     }
+
+    /// The leg on the other side (FR and FL, RR and RL): where this leg is in the robot's
+    /// mirror image about its sagittal plane.
+    pub const fn mirrored(self) -> Leg {
+        match self {
+            Leg::FR => Leg::FL,
+            Leg::FL => Leg::FR,
+            Leg::RR => Leg::RL,
+            Leg::RL => Leg::RR,
+        }
+    }
 }
 
 impl std::fmt::Display for Leg {

@@ -39,6 +39,7 @@ pub mod plot;
 pub mod ppo;
 mod runner;
 mod student;
+mod symmetry;
 mod tensor;
 
 pub use actor_critic::{ActorCritic, ActorCriticConfig};
@@ -64,6 +65,7 @@ pub use runner::{
     ppo_figures, read_csv, worker_seed, write_csv,
 };
 pub use student::{Memory, Student, StudentCache, StudentConfig, StudentRuntime};
+pub use symmetry::{Mirror, SignedPermutation, SymmetryConfig};
 pub use tensor::{Par, Threads, gemm};
 
 /// The README's examples, compiled and run as doctests.

@@ -13,6 +13,7 @@ use crate::error::{PolicyError, Result, check_len};
 use crate::mlp::{Mlp, MlpCache};
 use crate::optim::{Adam, AdamConfig};
 use crate::param::Module;
+use crate::symmetry::{Mirror, SymmetryConfig};
 use crate::tensor::Par;
 
 /// How the learning rate moves.
@@ -59,6 +60,9 @@ pub struct PpoConfig {
     pub max_grad_norm: f32,
     /// Normalise advantages over the whole rollout. Default true.
     pub normalize_advantages: bool,
+    /// Left-right symmetry (augmentation, mirror loss): off by default. Either needs the task's
+    /// [`Mirror`], given with [`Ppo::set_mirror`].
+    pub symmetry: SymmetryConfig,
 }
 
 impl Default for PpoConfig {
@@ -77,6 +81,7 @@ impl Default for PpoConfig {
             lambda: 0.95,
             max_grad_norm: 1.0,
             normalize_advantages: true,
+            symmetry: SymmetryConfig::default(),
         }
     }
 }
@@ -138,6 +143,7 @@ impl PpoConfig {
                 "must be > 0",
             );
         }
+        self.symmetry.validated()?;
         Ok(self)
     }
 }
@@ -443,6 +449,10 @@ pub struct UpdateStats {
     pub learning_rate: f32,
     /// Mean gradient norm before clipping.
     pub grad_norm: f32,
+    /// Mean squared mirror error of the actor's mean actions (its mean on the mirrored
+    /// observations against the mirror of its mean on the originals), per action entry; 0
+    /// without symmetry.
+    pub mirror_loss: f32,
 }
 
 /// The PPO algorithm around an [`ActorCritic`].
@@ -454,6 +464,7 @@ pub struct Ppo {
     pub policy: ActorCritic,
     /// The optimiser (its learning rate is the current one).
     pub optimizer: Adam,
+    mirror: Option<Mirror>,
     scratch: Scratch,
 }
 
@@ -476,6 +487,8 @@ struct ActorScratch {
     logp: Vec<f32>,
     dlogp: Vec<f32>,
     dmean: Vec<f32>,
+    /// The mirror of the original rows' means (the mirror loss's target).
+    mirror_target: Vec<f32>,
 }
 
 /// The critic's side of a mini-batch.
@@ -492,6 +505,7 @@ struct ActorStats {
     surrogate_loss: f32,
     entropy: f32,
     kl: f32,
+    mirror_loss: f32,
 }
 
 /// The threads each network gets when the actor's and the critic's sides of a mini-batch run
@@ -521,8 +535,26 @@ impl Ppo {
             config,
             policy,
             optimizer,
+            mirror: None,
             scratch: Scratch::default(),
         })
+    }
+
+    /// Gives the update the task's left-right mirror, which [`PpoConfig::symmetry`] uses;
+    /// its widths must be the networks' (actor inputs, critic inputs, actions).
+    pub fn set_mirror(&mut self, mirror: Mirror) -> Result<()> {
+        let mirror = mirror.validated(
+            self.policy.actor.inputs(),
+            self.policy.critic.inputs(),
+            self.policy.head.actions(),
+        )?;
+        self.mirror = Some(mirror);
+        Ok(())
+    }
+
+    /// The mirror given with [`Ppo::set_mirror`].
+    pub fn mirror(&self) -> Option<&Mirror> {
+        self.mirror.as_ref()
     }
 
     /// Fills advantages and returns of `rollout` from `last_values`.
@@ -572,6 +604,13 @@ impl Ppo {
         rng: &mut impl Rng,
         par: Par,
     ) -> Result<UpdateStats> {
+        if self.config.symmetry.enabled() && self.mirror.is_none() {
+            return Err(PolicyError::InvalidConfig {
+                name: "symmetry",
+                value: f64::from(self.config.symmetry.mirror_loss_coef),
+                reason: "augmentation or a mirror loss needs the task's mirror (Ppo::set_mirror)",
+            });
+        }
         let total = rollout.steps * rollout.envs;
         let mb = (total / self.config.minibatches).max(1);
         let mut stats = UpdateStats::default();
@@ -589,6 +628,7 @@ impl Ppo {
                 stats.entropy += st.entropy;
                 stats.kl += st.kl;
                 stats.grad_norm += st.grad_norm;
+                stats.mirror_loss += st.mirror_loss;
                 count += 1;
             }
         }
@@ -600,6 +640,7 @@ impl Ppo {
         stats.entropy /= k;
         stats.kl /= k;
         stats.grad_norm /= k;
+        stats.mirror_loss /= k;
         stats.learning_rate = self.optimizer.config.learning_rate;
         Ok(stats)
     }
@@ -614,6 +655,8 @@ impl Ppo {
         par: Par,
     ) -> Result<UpdateStats> {
         let cfg = &self.config;
+        // The mirror, where the configuration uses it.
+        let mirror = self.mirror.as_ref().filter(|_| cfg.symmetry.enabled());
         self.policy.zero_grad();
         let ((actor, actor_cache, head), (critic, critic_cache)) = self.policy.parts();
         let Scratch {
@@ -621,10 +664,31 @@ impl Ppo {
             critic: sc,
             ..
         } = s;
-        let mut actor_side =
-            |par| actor_minibatch(actor, actor_cache, head, sa, rollout, chunk, cfg, par);
-        let mut critic_side =
-            |par| critic_minibatch(critic, critic_cache, sc, rollout, chunk, cfg, par);
+        let mut actor_side = |par| {
+            actor_minibatch(
+                actor,
+                actor_cache,
+                head,
+                sa,
+                rollout,
+                chunk,
+                cfg,
+                mirror,
+                par,
+            )
+        };
+        let mut critic_side = |par| {
+            critic_minibatch(
+                critic,
+                critic_cache,
+                sc,
+                rollout,
+                chunk,
+                cfg,
+                mirror.filter(|_| cfg.symmetry.augment),
+                par,
+            )
+        };
         let (a, vloss) = match side_by_side(par) {
             Some(inner) => rayon::join(|| actor_side(inner), || critic_side(inner)),
             None => (actor_side(par), critic_side(par)),
@@ -648,12 +712,18 @@ impl Ppo {
             kl: a.kl,
             learning_rate: 0.0,
             grad_norm,
+            mirror_loss: a.mirror_loss,
         })
     }
 }
 
 /// The actor's side of a mini-batch: gathers its rows, runs the actor, and accumulates the
 /// gradients of the clipped surrogate and the entropy bonus into the actor and the head.
+///
+/// With a `mirror` (symmetry on), the mirrored rows follow the originals in one forward pass:
+/// with augmentation they enter the surrogate (their old log-probs and advantages the
+/// originals'), with a mirror loss their mean actions are pulled towards the mirror of the
+/// originals' (held fixed). The KL is the original rows' either way.
 #[allow(clippy::too_many_arguments)]
 fn actor_minibatch(
     actor: &mut Mlp,
@@ -663,6 +733,7 @@ fn actor_minibatch(
     rollout: &Rollout,
     chunk: &[usize],
     cfg: &PpoConfig,
+    mirror: Option<&Mirror>,
     par: Par,
 ) -> ActorStats {
     let (b, od, ad) = (chunk.len(), actor.inputs(), head.actions());
@@ -671,17 +742,55 @@ fn actor_minibatch(
     gather(&rollout.means, ad, chunk, &mut s.mu_old);
     gather(&rollout.log_probs, 1, chunk, &mut s.logp_old);
     gather(&rollout.advantages, 1, chunk, &mut s.adv);
+    let augment = mirror.is_some() && cfg.symmetry.augment;
+    if let Some(m) = mirror {
+        m.actor_obs.extend_with_mirror(&mut s.obs);
+        if augment {
+            m.actions.extend_with_mirror(&mut s.actions);
+            s.logp_old.extend_from_within(..b);
+            s.adv.extend_from_within(..b);
+        }
+    }
+    // Rows of the forward pass; of them, those in the surrogate.
+    let rows = if mirror.is_some() { 2 * b } else { b };
+    let scored = if augment { 2 * b } else { b };
     // The gathered rows become the cache's input (swapped in, not copied).
-    let mean = actor.forward_swapping_input(&mut s.obs, b, cache, par);
+    let mean = actor.forward_swapping_input(&mut s.obs, rows, cache, par);
+    // `mu_old` holds the original rows: the KL is theirs.
     let kl = kl_divergence(&s.mu_old, &rollout.log_std, mean, &head.log_std.value);
-    s.logp.resize(b, 0.0);
-    s.dlogp.resize(b, 0.0);
-    head.log_prob(mean, &s.actions, &mut s.logp);
+    s.logp.resize(scored, 0.0);
+    s.dlogp.resize(scored, 0.0);
+    head.log_prob(&mean[..scored * ad], &s.actions, &mut s.logp);
     let surrogate = surrogate_loss(&s.logp, &s.logp_old, &s.adv, cfg.clip, &mut s.dlogp);
     // d loss / d logp is dlogp; log p depends on the mean and log_std.
     s.dmean.clear();
-    s.dmean.resize(b * ad, 0.0);
-    head.backward_log_prob(mean, &s.actions, &s.dlogp, &mut s.dmean);
+    s.dmean.resize(rows * ad, 0.0);
+    head.backward_log_prob(
+        &mean[..scored * ad],
+        &s.actions,
+        &s.dlogp,
+        &mut s.dmean[..scored * ad],
+    );
+    let mut mirror_loss = 0.0;
+    if let Some(m) = mirror {
+        // The mirror of the originals' means, the target (held fixed).
+        let target = &mut s.mirror_target;
+        target.clear();
+        m.actions.append_rows(&mean[..b * ad], target);
+        let n = (b * ad).max(1) as f32;
+        let coef = cfg.symmetry.mirror_loss_coef;
+        let mut sum = 0.0f64;
+        for ((g, &y), &t) in s.dmean[b * ad..]
+            .iter_mut()
+            .zip(&mean[b * ad..rows * ad])
+            .zip(target.iter())
+        {
+            let d = y - t;
+            sum += f64::from(d * d);
+            *g += coef * 2.0 * d / n;
+        }
+        mirror_loss = (sum / f64::from(n)) as f32;
+    }
     let entropy = head.entropy();
     head.backward_entropy(-cfg.entropy_coef);
     actor.backward(cache, &s.dmean, None, par);
@@ -689,11 +798,13 @@ fn actor_minibatch(
         surrogate_loss: surrogate,
         entropy,
         kl,
+        mirror_loss,
     }
 }
 
 /// The critic's side of a mini-batch: gathers its rows, runs the critic, and accumulates the
 /// (weighted) value loss's gradients into it; returns the value loss.
+#[allow(clippy::too_many_arguments)]
 fn critic_minibatch(
     critic: &mut Mlp,
     cache: &mut MlpCache,
@@ -701,14 +812,22 @@ fn critic_minibatch(
     rollout: &Rollout,
     chunk: &[usize],
     cfg: &PpoConfig,
+    augment: Option<&Mirror>,
     par: Par,
 ) -> f32 {
-    let b = chunk.len();
-    gather(&rollout.critic_obs, critic.inputs(), chunk, &mut s.obs);
+    let (b, cd) = (chunk.len(), critic.inputs());
+    gather(&rollout.critic_obs, cd, chunk, &mut s.obs);
     gather(&rollout.returns, 1, chunk, &mut s.ret);
     gather(&rollout.values, 1, chunk, &mut s.v_old);
-    let values = critic.forward_swapping_input(&mut s.obs, b, cache, par);
-    s.dv.resize(b, 0.0);
+    // Augmented: the mirrored rows with the originals' returns and old values.
+    if let Some(m) = augment {
+        m.critic_obs.extend_with_mirror(&mut s.obs);
+        s.ret.extend_from_within(..b);
+        s.v_old.extend_from_within(..b);
+    }
+    let rows = s.ret.len();
+    let values = critic.forward_swapping_input(&mut s.obs, rows, cache, par);
+    s.dv.resize(rows, 0.0);
     let vloss = value_loss(
         values,
         &s.v_old,

@@ -750,6 +750,9 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
         let update_s = t0.elapsed().as_secs_f64();
         let (env_s, inference_s) = self.collector.timings_s();
         let mut figures = ppo_figures(&self.episodes, &u);
+        if self.ppo.config.symmetry.enabled() {
+            figures.push(("mirror_loss".to_string(), f64::from(u.mirror_loss)));
+        }
         // Where the iteration's time went (the rest: returns, bookkeeping, logging).
         figures.extend([
             ("time/env_s".to_string(), env_s),
