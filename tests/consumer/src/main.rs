@@ -104,6 +104,13 @@ fn sim_go1() -> Result<()> {
         let (n, _) = socket.recv_from(&mut buf)?;
         ticks.push(LowState::decode(&buf[..n])?.tick);
     }
+    // The simulation streams a state every step, so the replies can run ahead of the
+    // commands it has read: let it read the last ones before it stops (on a loaded machine
+    // they wait in its socket for a step or more).
+    let waited = std::time::Instant::now();
+    while robot.commands() < 20 && waited.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
     let report = robot.stop()?;
     check(
         ticks.windows(2).all(|w| w[1] > w[0]),
