@@ -54,6 +54,15 @@ pub enum PolicyError {
     /// An environment reported an error.
     #[error("environment: {0}")]
     Env(String),
+    /// A thread could not be started.
+    #[error("could not start {what}: {source}")]
+    Thread {
+        /// Which thread.
+        what: &'static str,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Shorthand for results in this crate.

@@ -33,6 +33,7 @@ mod error;
 mod layers;
 mod mlp;
 mod optim;
+mod pair;
 mod param;
 #[cfg(feature = "plot")]
 pub mod plot;

@@ -15,6 +15,7 @@ use crate::layers::{
     Activation, Conv2d, Gru, GruScratch, GruSequenceScratch, GruStepCache, Linear, MaxPool2d,
 };
 use crate::mlp::{Mlp, MlpCache};
+use crate::pair::Team;
 use crate::param::{Module, Param};
 use crate::tensor::{Par, ensure_len};
 
@@ -558,25 +559,99 @@ impl Module for Student {
 
 /// The student in a control loop: one step at a time for one robot (or a fixed batch), its
 /// memory carried between calls. Allocates nothing per call once built.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct StudentRuntime {
     student: Student,
     batch: usize,
     hidden: Vec<f32>,
     cache: StudentCache,
     par: Par,
+    /// With two or more threads at a batch of a few robots: a helper thread that runs each
+    /// step beside this one, each computing half of every large product (`pair`).
+    team: Option<Team<TeamInput>>,
+    /// The student was replaced since the last step (the helper's copy must follow).
+    replaced: bool,
+}
+
+/// One step's input to the runtime's helper thread.
+#[derive(Debug, Default)]
+struct TeamInput {
+    proprio: Vec<f32>,
+    tactile: Vec<f32>,
+    hidden: Vec<f32>,
+    /// A new network (after `replace_student`).
+    student: Option<Box<Student>>,
+}
+
+/// The helper thread of a runtime with two threads: its own copy of the network and of the
+/// step's buffers.
+fn spawn_team(student: &Student, batch: usize) -> Result<Team<TeamInput>> {
+    let mut student = student.clone();
+    let mut cache = StudentCache::default();
+    Team::spawn("locotouch-student-helper", move |input: &mut TeamInput| {
+        if let Some(new) = input.student.take() {
+            student = *new;
+        }
+        // The same pass as the runtime's, on the same (validated) input; its actions are the
+        // runtime's to the bit and are dropped.
+        let _ = student.forward(
+            &input.proprio,
+            &input.tactile,
+            1,
+            batch,
+            Some(&input.hidden),
+            &mut cache,
+            Par::Seq,
+        );
+    })
+    .map_err(|source| PolicyError::Thread {
+        what: "the student runtime's helper thread",
+        source,
+    })
+}
+
+impl Clone for StudentRuntime {
+    /// A clone with a helper thread of its own (where this runtime has one and a thread can
+    /// be started; otherwise it runs on one thread, with the same results).
+    fn clone(&self) -> Self {
+        Self {
+            student: self.student.clone(),
+            batch: self.batch,
+            hidden: self.hidden.clone(),
+            cache: self.cache.clone(),
+            par: self.par,
+            team: self
+                .team
+                .as_ref()
+                .and_then(|_| spawn_team(&self.student, self.batch).ok()),
+            replaced: false,
+        }
+    }
 }
 
 impl StudentRuntime {
     /// A runtime for `batch` robots (1 on the real robot), memory at zero.
+    ///
+    /// With `par` of two or more threads and a batch of at most 4, the runtime starts a
+    /// helper thread of its own that runs each step beside the caller's, the two computing
+    /// half of each large product (a batch-1 step is bound by streaming the weights; the
+    /// helper spins for 0.3 ms after a step, then parks). The actions are the same bits with
+    /// or without it.
     pub fn new(student: Student, batch: usize, par: Par) -> Result<Self> {
         let hidden = vec![0.0; batch * student.config.memory_hidden];
+        let team = if par.degree() >= 2 && batch <= crate::tensor::FEW_ROWS {
+            Some(spawn_team(&student, batch)?)
+        } else {
+            None
+        };
         let mut rt = Self {
             student,
             batch,
             hidden,
             cache: StudentCache::default(),
             par,
+            team,
+            replaced: false,
         };
         // Warm the buffers so that the first control step does not allocate.
         let (p, t) = (
@@ -587,6 +662,11 @@ impl StudentRuntime {
         let zeros_t = vec![0.0; batch * t];
         let mut out = vec![0.0; batch * rt.student.config.actions];
         rt.step(&zeros_p, &zeros_t, &mut out)?;
+        if rt.team.is_some() {
+            // The helper swaps its input buffers with the runtime's each step: both sets are
+            // filled once after two steps.
+            rt.step(&zeros_p, &zeros_t, &mut out)?;
+        }
         rt.reset();
         Ok(rt)
     }
@@ -602,6 +682,7 @@ impl StudentRuntime {
             });
         }
         self.student = student;
+        self.replaced = true;
         Ok(())
     }
 
@@ -626,15 +707,46 @@ impl StudentRuntime {
             self.batch * self.student.config.actions,
             actions.len(),
         )?;
-        self.student.forward(
-            proprio,
-            tactile,
-            1,
-            self.batch,
-            Some(&self.hidden),
+        let cfg = &self.student.config;
+        check_len(
+            "runtime proprioception",
+            self.batch * cfg.proprio_dim,
+            proprio.len(),
+        )?;
+        check_len(
+            "runtime tactile",
+            self.batch * cfg.tactile_dim(),
+            tactile.len(),
+        )?;
+        let (student, hidden, cache, par, batch) = (
+            &self.student,
+            &self.hidden,
             &mut self.cache,
             self.par,
-        )?;
+            self.batch,
+        );
+        let mut forward = || student.forward(proprio, tactile, 1, batch, Some(hidden), cache, par);
+        match &mut self.team {
+            // The input is valid (checked above): the helper's pass makes the same products.
+            Some(team) => {
+                let replaced = std::mem::take(&mut self.replaced);
+                team.run(
+                    |input| {
+                        input.proprio.clear();
+                        input.proprio.extend_from_slice(proprio);
+                        input.tactile.clear();
+                        input.tactile.extend_from_slice(tactile);
+                        input.hidden.clear();
+                        input.hidden.extend_from_slice(hidden);
+                        if replaced {
+                            input.student = Some(Box::new(student.clone()));
+                        }
+                    },
+                    forward,
+                )?
+            }
+            None => forward()?,
+        }
         actions.copy_from_slice(self.cache.actions());
         if self.student.gru.is_some() {
             let hd = self.student.config.memory_hidden;

@@ -44,8 +44,6 @@ pub fn gemm(
     debug_assert_eq!(c.len(), m * n);
     debug_assert_eq!(a.len(), m * k);
     debug_assert_eq!(b.len(), k * n);
-    // Small products (batch-1 control steps) lose more to thread hand-off than they gain.
-    let par = if m * n * k < (1 << 20) { Par::Seq } else { par };
     let beta = if accumulate {
         Accum::Add
     } else {
@@ -68,8 +66,40 @@ pub fn gemm(
         }
         return;
     }
+    if m <= FEW_ROWS && n >= 2 * COLUMN_ALIGN && m * n * k >= SPLIT_MIN_PRODUCT {
+        // A product of a few rows (a batch-1 control step) streams the whole weight for little
+        // arithmetic. It is computed in two halves of its output columns, always: in a team
+        // of two threads (`pair`, a runtime with two threads) each member computes one and
+        // they trade; otherwise one after the other. Either way the bits are the same.
+        let half = (n / 2).next_multiple_of(COLUMN_ALIGN);
+        let rank = crate::pair::rank();
+        {
+            let (dst_left, dst_right) = dst.split_at_col_mut(half);
+            let (b_left, b_right) = b.split_at_col(half);
+            if rank != Some(1) {
+                matmul(dst_left, beta, a, b_left, 1.0f32, Par::Seq);
+            }
+            if rank != Some(0) {
+                matmul(dst_right, beta, a, b_right, 1.0f32, Par::Seq);
+            }
+        }
+        if rank.is_some() {
+            crate::pair::trade(c, m, n, half);
+        }
+        return;
+    }
+    // Other small products lose more to thread hand-off than they gain.
+    let par = if m * n * k < (1 << 20) { Par::Seq } else { par };
     matmul(dst, beta, a, b, 1.0f32, par);
 }
+
+/// Products of at most this many rows are split by output columns (see [`gemm`]).
+pub(crate) const FEW_ROWS: usize = 4;
+/// The smallest such product (`m n k`) that is split: below it a thread hand-off costs more
+/// than half the product.
+const SPLIT_MIN_PRODUCT: usize = 1 << 16;
+/// Column halves start on a multiple of this (whole SIMD registers of f32 on AVX-512).
+const COLUMN_ALIGN: usize = 16;
 
 fn c_fill_zero(mut m: MatMut<'_, f32>) {
     m.fill(0.0);
@@ -142,6 +172,60 @@ mod tests {
                 for (x, y) in c.iter().zip(&naive) {
                     assert!((x - 2.0 * y).abs() < 1e-4);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_few_rows_split_by_columns_are_the_product_with_the_same_bits_in_a_team_of_two() {
+        // The batch-1 GRU's recurrent product (1 x 512 by 512 x 1536, the weight stored
+        // transposed) and an odd shape whose halves do not fall on the alignment.
+        for (m, n, k) in [(1, 1536, 512), (3, 301, 257)] {
+            let a: Vec<f32> = (0..m * k)
+                .map(|i| ((i * 7 % 13) as f32 - 6.0) * 0.1)
+                .collect();
+            let bt: Vec<f32> = (0..n * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let bt_copy = bt.clone();
+            let naive: Vec<f64> = (0..m * n)
+                .map(|idx| {
+                    let (i, j) = (idx / n, idx % n);
+                    (0..k)
+                        .map(|p| f64::from(a[i * k + p]) * f64::from(bt[j * k + p]))
+                        .sum()
+                })
+                .collect();
+            let mut one = vec![0.5f32; m * n];
+            gemm(&mut one, m, n, k, &a, false, &bt, true, false, Par::Seq);
+            for (x, y) in one.iter().zip(&naive) {
+                assert!((f64::from(*x) - y).abs() < 1e-3, "{x} against {y}");
+            }
+            // The same product in a team of two: each half computed by one member.
+            let mut team = crate::pair::Team::spawn("test-helper", move |input: &mut Vec<f32>| {
+                let mut c = vec![0.5f32; m * n];
+                gemm(
+                    &mut c,
+                    m,
+                    n,
+                    k,
+                    input,
+                    false,
+                    &bt_copy,
+                    true,
+                    false,
+                    Par::Seq,
+                );
+            })
+            .unwrap();
+            let mut two = vec![0.5f32; m * n];
+            team.run(
+                |input| input.clone_from(&a),
+                || gemm(&mut two, m, n, k, &a, false, &bt, true, false, Par::Seq),
+            );
+            assert_eq!(one, two, "{m} x {n} x {k}");
+            // Accumulating adds the product once more.
+            gemm(&mut one, m, n, k, &a, false, &bt, true, true, Par::Seq);
+            for (x, y) in one.iter().zip(&naive) {
+                assert!((f64::from(*x) - 2.0 * y).abs() < 2e-3);
             }
         }
     }

@@ -414,6 +414,52 @@ fn the_single_sample_student_carries_its_memory_and_resets() {
 }
 
 #[test]
+fn a_two_thread_student_runtime_acts_as_the_one_thread_runtime_to_the_bit() {
+    use rand::Rng;
+    // The paper's student at batch 1: with two threads a helper thread computes half of each
+    // large product (the GRU's, the MLPs' wide layers).
+    let student = Student::new(StudentConfig::default()).unwrap();
+    let cfg = student.config.clone();
+    let mut one = StudentRuntime::new(student.clone(), 1, Threads::Single.par()).unwrap();
+    let mut two = StudentRuntime::new(student.clone(), 1, Threads::Count(2).par()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (mut a1, mut a2) = (vec![0.0f32; cfg.actions], vec![0.0f32; cfg.actions]);
+    let mut trained = student.clone();
+    trained.visit_mut(&mut |p| p.value.iter_mut().for_each(|v| *v *= 1.5));
+    for step in 0..120 {
+        let prop: Vec<f32> = (0..cfg.proprio_dim)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let tac: Vec<f32> = (0..cfg.tactile_dim())
+            .map(|_| if rng.random::<f32>() < 0.1 { 1.0 } else { 0.0 })
+            .collect();
+        one.step(&prop, &tac, &mut a1).unwrap();
+        two.step(&prop, &tac, &mut a2).unwrap();
+        assert_eq!(a1, a2, "step {step}");
+        match step {
+            // The memory reset on both, new weights on both, and a clone.
+            40 => {
+                one.reset();
+                two.reset();
+            }
+            60 => {
+                one.replace_student(trained.clone()).unwrap();
+                two.replace_student(trained.clone()).unwrap();
+            }
+            80 => two = two.clone(),
+            // A bad input is refused and loses nothing: the next step agrees again.
+            100 => {
+                assert!(two.step(&prop[..3], &tac, &mut a2).is_err());
+                assert!(two.step(&prop, &tac[..5], &mut a2).is_err());
+            }
+            // A helper that parked between steps (a 50 Hz loop) is woken by the next.
+            110 => std::thread::sleep(std::time::Duration::from_millis(5)),
+            _ => {}
+        }
+    }
+}
+
+#[test]
 fn results_are_bit_identical_whatever_the_thread_count() {
     let mut net = ActorCritic::new(ActorCriticConfig::default()).unwrap();
     // Batches split into row blocks per thread (odd sizes too) and one too small to split.

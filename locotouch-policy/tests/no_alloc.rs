@@ -35,8 +35,7 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-#[test]
-fn single_sample_inference_allocates_nothing_per_call() {
+fn single_sample_paths() {
     let mut teacher = ActorCritic::new(ActorCriticConfig::default()).unwrap();
     let obs = vec![0.1f32; 348];
     let mut act = vec![0.0f32; 12];
@@ -53,4 +52,31 @@ fn single_sample_inference_allocates_nothing_per_call() {
     }
     let after = ALLOCATIONS.load(Ordering::Relaxed);
     assert_eq!(after - before, 0, "allocations in 50 control steps");
+}
+
+/// One test (the counter is global: tests running side by side would count each other's).
+#[test]
+fn single_sample_inference_allocates_nothing_per_call() {
+    single_sample_paths();
+    // Two threads at batch 1: the runtime's helper thread runs each step beside it.
+    let mut rt = StudentRuntime::new(
+        Student::new(StudentConfig::default()).unwrap(),
+        1,
+        Par::rayon(2),
+    )
+    .unwrap();
+    let p = vec![0.1f32; 270];
+    let t = vec![1.0f32; 442];
+    let mut act = vec![0.0f32; 12];
+    rt.step(&p, &t, &mut act).unwrap();
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    for _ in 0..50 {
+        rt.step(&p, &t, &mut act).unwrap();
+    }
+    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    assert_eq!(
+        after - before,
+        0,
+        "allocations in 50 two-thread control steps"
+    );
 }
