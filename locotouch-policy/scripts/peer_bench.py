@@ -4,7 +4,10 @@
   taskset -c 0,1 python3 scripts/peer_bench.py --threads 2
 
 Inference rows run in ONNX Runtime (graphs built here with onnx.helper); training rows run in
-JAX on CPU, jit-compiled. Needs: pip install numpy onnx onnxruntime jax.
+JAX on CPU, jit-compiled: `--jax pinned` (the default) turns XLA's Eigen pool off at one thread,
+`--jax plain` leaves XLA as installed (no flags, as a new user runs it) and adds the PPO update
+written with optax (`ppo_update_b4096@optax`). Needs: pip install numpy onnx onnxruntime jax
+(and optax for --jax plain).
 """
 import argparse
 import os
@@ -14,9 +17,16 @@ import time
 ap = argparse.ArgumentParser()
 ap.add_argument("--threads", type=int, default=1)
 ap.add_argument("--reps", type=float, default=1.0)
+ap.add_argument("--jax", choices=["pinned", "plain"], default="pinned",
+                help="pinned: XLA's Eigen thread pool off at 1 thread (the flags this script "
+                     "always set); plain: XLA as installed, no flags (what a new user runs), and "
+                     "the PPO update also written with optax")
+ap.add_argument("--only", choices=["all", "jax"], default="all",
+                help="jax: the JAX rows alone (the ONNX Runtime rows do not depend on --jax)")
 args = ap.parse_args()
-os.environ["XLA_FLAGS"] = ("--xla_cpu_multi_thread_eigen=%s intra_op_parallelism_threads=%d"
-                           % ("false" if args.threads == 1 else "true", args.threads))
+if args.jax == "pinned":
+    os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=%s" % (
+        "false" if args.threads == 1 else "true")
 
 import numpy as np  # noqa: E402
 import onnx  # noqa: E402
@@ -67,54 +77,60 @@ def session(graph):
     return ort.InferenceSession(model.SerializeToString(), so, providers=["CPUExecutionProvider"])
 
 
-# Teacher actor: 348 -> 512 -> 256 -> 128 -> 12, ELU.
-inits, nodes = [], []
-y = mlp_nodes("actor", "obs", [348, 512, 256, 128, 12], inits, nodes)
-g = helper.make_graph(nodes, "teacher", [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["B", 348])],
-                      [helper.make_tensor_value_info(y, TensorProto.FLOAT, ["B", 12])], inits)
-teacher = session(g)
-x1 = rng.uniform(-1, 1, (1, 348)).astype(np.float32)
-x4096 = rng.uniform(-1, 1, (4096, 348)).astype(np.float32)
-print("teacher_forward_b1 %.1f" % median_us(2000, lambda: teacher.run(None, {"obs": x1})), flush=True)
-print("teacher_forward_b4096 %.1f" % median_us(20, lambda: teacher.run(None, {"obs": x4096})), flush=True)
+def onnx_rows():
+    """The inference rows, in ONNX Runtime."""
+    # Teacher actor: 348 -> 512 -> 256 -> 128 -> 12, ELU.
+    inits, nodes = [], []
+    y = mlp_nodes("actor", "obs", [348, 512, 256, 128, 12], inits, nodes)
+    g = helper.make_graph(nodes, "teacher", [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["B", 348])],
+                          [helper.make_tensor_value_info(y, TensorProto.FLOAT, ["B", 12])], inits)
+    teacher = session(g)
+    x1 = rng.uniform(-1, 1, (1, 348)).astype(np.float32)
+    x4096 = rng.uniform(-1, 1, (4096, 348)).astype(np.float32)
+    print("teacher_forward_b1 %.1f" % median_us(2000, lambda: teacher.run(None, {"obs": x1})), flush=True)
+    print("teacher_forward_b4096 %.1f" % median_us(20, lambda: teacher.run(None, {"obs": x4096})), flush=True)
 
-# Student step at batch 1: CNN -> Linear 64 -> GRU 512 (one step, state carried) -> MLP -> backbone.
-inits, nodes = [], []
-inits += [init("c1.w", 24, 2, 4, 4), init("c1.b", 24), init("c2.w", 24, 24, 3, 3), init("c2.b", 24),
-          init("c3.w", 24, 24, 2, 2), init("c3.b", 24)]
-nodes += [helper.make_node("Conv", ["tac", "c1.w", "c1.b"], ["c1"]), helper.make_node("Relu", ["c1"], ["r1"]),
-          helper.make_node("MaxPool", ["r1"], ["p1"], kernel_shape=[2, 2], strides=[2, 2]),
-          helper.make_node("Conv", ["p1", "c2.w", "c2.b"], ["c2"]), helper.make_node("Relu", ["c2"], ["r2"]),
-          helper.make_node("Conv", ["r2", "c3.w", "c3.b"], ["c3"]), helper.make_node("Relu", ["c3"], ["r3"]),
-          helper.make_node("Flatten", ["r3"], ["flat"], axis=1)]
-e = mlp_nodes("proj", "flat", [192, 64], inits, nodes)
-inits += [numpy_helper.from_array(np.array([0], dtype=np.int64), "ax0")]
-nodes.append(helper.make_node("Unsqueeze", [e, "ax0"], ["seq"]))
-inits += [init("gru.W", 1, 1536, 64), init("gru.R", 1, 1536, 512), init("gru.B", 1, 3072)]
-nodes.append(helper.make_node("GRU", ["seq", "gru.W", "gru.R", "gru.B", "", "h0"], ["gy", "h1"], hidden_size=512,
-                              linear_before_reset=1))
-inits += [numpy_helper.from_array(np.array([1, 512], dtype=np.int64), "hshape")]
-nodes.append(helper.make_node("Reshape", ["h1", "hshape"], ["h"]))
-emb = mlp_nodes("enc", "h", [512, 256, 128, 64, 64], inits, nodes)
-nodes.append(helper.make_node("Concat", ["prop", emb], ["bbin"], axis=1))
-act = mlp_nodes("bb", "bbin", [334, 512, 256, 128, 12], inits, nodes)
-g = helper.make_graph(nodes, "student",
-                      [helper.make_tensor_value_info("tac", TensorProto.FLOAT, [1, 2, 17, 13]),
-                       helper.make_tensor_value_info("prop", TensorProto.FLOAT, [1, 270]),
-                       helper.make_tensor_value_info("h0", TensorProto.FLOAT, [1, 1, 512])],
-                      [helper.make_tensor_value_info(act, TensorProto.FLOAT, [1, 12]),
-                       helper.make_tensor_value_info("h1", TensorProto.FLOAT, [1, 1, 512])], inits)
-student = session(g)
-feed = {"tac": (rng.uniform(0, 1, (1, 2, 17, 13)) < 0.1).astype(np.float32),
-        "prop": rng.uniform(-1, 1, (1, 270)).astype(np.float32), "h0": np.zeros((1, 1, 512), np.float32)}
-
-
-def student_step():
-    _, h = student.run(None, feed)
-    feed["h0"] = h
+    # Student step at batch 1: CNN -> Linear 64 -> GRU 512 (one step, state carried) -> MLP -> backbone.
+    inits, nodes = [], []
+    inits += [init("c1.w", 24, 2, 4, 4), init("c1.b", 24), init("c2.w", 24, 24, 3, 3), init("c2.b", 24),
+              init("c3.w", 24, 24, 2, 2), init("c3.b", 24)]
+    nodes += [helper.make_node("Conv", ["tac", "c1.w", "c1.b"], ["c1"]), helper.make_node("Relu", ["c1"], ["r1"]),
+              helper.make_node("MaxPool", ["r1"], ["p1"], kernel_shape=[2, 2], strides=[2, 2]),
+              helper.make_node("Conv", ["p1", "c2.w", "c2.b"], ["c2"]), helper.make_node("Relu", ["c2"], ["r2"]),
+              helper.make_node("Conv", ["r2", "c3.w", "c3.b"], ["c3"]), helper.make_node("Relu", ["c3"], ["r3"]),
+              helper.make_node("Flatten", ["r3"], ["flat"], axis=1)]
+    e = mlp_nodes("proj", "flat", [192, 64], inits, nodes)
+    inits += [numpy_helper.from_array(np.array([0], dtype=np.int64), "ax0")]
+    nodes.append(helper.make_node("Unsqueeze", [e, "ax0"], ["seq"]))
+    inits += [init("gru.W", 1, 1536, 64), init("gru.R", 1, 1536, 512), init("gru.B", 1, 3072)]
+    nodes.append(helper.make_node("GRU", ["seq", "gru.W", "gru.R", "gru.B", "", "h0"], ["gy", "h1"], hidden_size=512,
+                                  linear_before_reset=1))
+    inits += [numpy_helper.from_array(np.array([1, 512], dtype=np.int64), "hshape")]
+    nodes.append(helper.make_node("Reshape", ["h1", "hshape"], ["h"]))
+    emb = mlp_nodes("enc", "h", [512, 256, 128, 64, 64], inits, nodes)
+    nodes.append(helper.make_node("Concat", ["prop", emb], ["bbin"], axis=1))
+    act = mlp_nodes("bb", "bbin", [334, 512, 256, 128, 12], inits, nodes)
+    g = helper.make_graph(nodes, "student",
+                          [helper.make_tensor_value_info("tac", TensorProto.FLOAT, [1, 2, 17, 13]),
+                           helper.make_tensor_value_info("prop", TensorProto.FLOAT, [1, 270]),
+                           helper.make_tensor_value_info("h0", TensorProto.FLOAT, [1, 1, 512])],
+                          [helper.make_tensor_value_info(act, TensorProto.FLOAT, [1, 12]),
+                           helper.make_tensor_value_info("h1", TensorProto.FLOAT, [1, 1, 512])], inits)
+    student = session(g)
+    feed = {"tac": (rng.uniform(0, 1, (1, 2, 17, 13)) < 0.1).astype(np.float32),
+            "prop": rng.uniform(-1, 1, (1, 270)).astype(np.float32), "h0": np.zeros((1, 1, 512), np.float32)}
 
 
-print("student_step_b1 %.1f" % median_us(1000, student_step), flush=True)
+    def student_step():
+        _, h = student.run(None, feed)
+        feed["h0"] = h
+
+
+    print("student_step_b1 %.1f" % median_us(1000, student_step), flush=True)
+
+
+if args.only == "all":
+    onnx_rows()
 
 # JAX: one PPO mini-batch update on 4096 samples (actor + critic forward, clipped surrogate and
 # value loss, entropy, backward, Adam), and one student training step on 16 sequences of 50.
@@ -195,6 +211,31 @@ def run_ppo():
 
 
 print("ppo_update_b4096 %.1f" % median_us(10, run_ppo), flush=True)
+
+if args.jax == "plain":
+    # The same update as a new user writes it: optax's Adam behind its global-norm clip, the
+    # loss and gradient from value_and_grad, the parameters and optimizer state donated.
+    import functools  # noqa: E402
+
+    import optax  # noqa: E402
+
+    tx = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(1e-3))
+
+    @functools.partial(jax.jit, donate_argnums=(0, 1))
+    def ppo_update_optax(p, opt_state, b):
+        loss, g = jax.value_and_grad(ppo_loss)(p, b)
+        updates, opt_state = tx.update(g, opt_state, p)
+        return optax.apply_updates(p, updates), opt_state, loss
+
+    fresh = jax.tree_util.tree_map(jnp.array, params)
+    ostate = [fresh, tx.init(fresh)]
+
+    def run_ppo_optax():
+        p, st, loss = ppo_update_optax(ostate[0], ostate[1], batch)
+        jax.block_until_ready(p)
+        ostate[0], ostate[1] = p, st
+
+    print("ppo_update_b4096@optax %.1f" % median_us(10, run_ppo_optax), flush=True)
 
 T, NB = 50, 16
 def conv(x, w, b):
