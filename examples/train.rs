@@ -201,12 +201,7 @@ fn main() -> Result<(), Error> {
         progress: true,
     };
     let mut runner = Runner::ppo(env, recipe.policy.clone(), recipe.ppo.clone(), config)?;
-    if recipe.ppo.symmetry.enabled() {
-        runner
-            .algorithm
-            .ppo
-            .set_mirror(locotouch_env::training::mirror(&recipe.env)?)?;
-    }
+    locotouch_env::training::set_mirror_if_used(&mut runner.algorithm.ppo, &recipe.env)?;
     if let Some(dir) = &args.init_from {
         let source = TrainRecipe::load(dir)?;
         let net = load_actor_critic(&source, &dir.join("ppo_last.safetensors"))?;

@@ -745,6 +745,15 @@ pub fn mirror(env: &EnvConfig) -> Result<locotouch_policy::Mirror> {
     })
 }
 
+/// Gives `ppo` the mirror of `env`'s task ([`mirror`]) where its configuration uses
+/// symmetry (`locotouch_policy::PpoConfig::symmetry`); leaves it alone otherwise.
+pub fn set_mirror_if_used(ppo: &mut locotouch_policy::Ppo, env: &EnvConfig) -> Result<()> {
+    if ppo.config.symmetry.enabled() {
+        ppo.set_mirror(mirror(env)?).map_err(mirror_err)?;
+    }
+    Ok(())
+}
+
 fn mirror_err(e: locotouch_policy::PolicyError) -> EnvError {
     EnvError::Model(format!("mirror: {e}"))
 }

@@ -32,7 +32,8 @@ struct Exchange {
     /// member writes product g + 1's half only after the partner has published g, which it
     /// does after reading the member's half of g - 1 from the same slot).
     halves: [[Mutex<Vec<f32>>; 2]; 2],
-    /// The number of products each member has published.
+    /// The number of products each member has published (written by that member alone: it is
+    /// also the member's own count of the products it has traded).
     published: [AtomicU64; 2],
     /// Set when a member's pass ended early (a panic): the partner stops waiting.
     broken: AtomicBool,
@@ -47,7 +48,6 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 struct Member {
     rank: usize,
     exchange: Arc<Exchange>,
-    generation: u64,
 }
 
 thread_local! {
@@ -55,12 +55,7 @@ thread_local! {
 }
 
 /// Runs `f` as member `rank` of the team trading through `exchange`.
-fn as_member<R>(
-    rank: usize,
-    exchange: &Arc<Exchange>,
-    generation: u64,
-    f: impl FnOnce() -> R,
-) -> (R, u64) {
+fn as_member<R>(rank: usize, exchange: &Arc<Exchange>, f: impl FnOnce() -> R) -> R {
     struct Leave;
     impl Drop for Leave {
         fn drop(&mut self) {
@@ -75,14 +70,10 @@ fn as_member<R>(
         *m.borrow_mut() = Some(Member {
             rank,
             exchange: exchange.clone(),
-            generation,
         })
     });
-    let leave = Leave;
-    let r = f();
-    let generation = MEMBER.with(|m| m.borrow().as_ref().map_or(generation, |m| m.generation));
-    drop(leave);
-    (r, generation)
+    let _leave = Leave;
+    f()
 }
 
 /// The rank of this thread's team membership, if a pass is running in a team.
@@ -98,15 +89,15 @@ pub(crate) fn rank() -> Option<usize> {
 /// When the partner's pass has ended early (it panicked): the product cannot be completed.
 pub(crate) fn trade(c: &mut [f32], m: usize, n: usize, half: usize) {
     MEMBER.with(|cell| {
-        let mut guard = cell.borrow_mut();
-        let Some(member) = guard.as_mut() else {
+        let guard = cell.borrow();
+        let Some(member) = guard.as_ref() else {
             return;
         };
         let (rank, other) = (member.rank, 1 - member.rank);
-        let slot = (member.generation % 2) as usize;
-        member.generation += 1;
-        let generation = member.generation;
         let ex = &*member.exchange;
+        // This product's number (from 1; the slot alternates with it).
+        let generation = ex.published[rank].load(Ordering::Relaxed) + 1;
+        let slot = (generation % 2) as usize;
         let columns = |r: usize| if r == 0 { 0..half } else { half..n };
         {
             let mut mine = lock(&ex.halves[rank][slot]);
@@ -143,8 +134,6 @@ pub(crate) fn trade(c: &mut [f32], m: usize, n: usize, half: usize) {
 /// What the owner hands the helper for one pass.
 #[derive(Debug, Default)]
 struct Posted<T> {
-    /// Passes posted so far.
-    count: u64,
     /// The latest pass's input, filled in place by the owner; the helper swaps it with its
     /// own (the previous pass's buffers come back to be filled: no allocation per pass).
     input: T,
@@ -154,7 +143,8 @@ struct Posted<T> {
 #[derive(Debug)]
 struct Mailbox<T> {
     posted: Mutex<Posted<T>>,
-    /// Mirrors `posted.count` for the helper's spin (no lock while it spins).
+    /// Passes posted so far, raised by the owner while it holds `posted` (a helper that reads
+    /// it under the lock before it waits cannot miss a pass; it spins on it without the lock).
     count: AtomicU64,
     parked: AtomicBool,
     wake: Condvar,
@@ -166,7 +156,6 @@ struct Mailbox<T> {
 pub(crate) struct Team<T: Default + Send + 'static> {
     exchange: Arc<Exchange>,
     mailbox: Arc<Mailbox<T>>,
-    generation: u64,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -188,7 +177,6 @@ impl<T: Default + Send + 'static> Team<T> {
             .name(name.into())
             .spawn(move || {
                 let mut seen = 0u64;
-                let mut generation = 0u64;
                 let mut input = T::default();
                 loop {
                     // Spin for the next pass, then park.
@@ -199,7 +187,7 @@ impl<T: Default + Send + 'static> Team<T> {
                         if spins.is_multiple_of(256) && spun.elapsed() > SPIN {
                             let mut posted = lock(&mb.posted);
                             mb.parked.store(true, Ordering::SeqCst);
-                            while posted.count == seen && !posted.stop {
+                            while mb.count.load(Ordering::SeqCst) == seen && !posted.stop {
                                 posted = mb.wake.wait(posted).unwrap_or_else(|e| e.into_inner());
                             }
                             mb.parked.store(false, Ordering::SeqCst);
@@ -212,26 +200,26 @@ impl<T: Default + Send + 'static> Team<T> {
                         if posted.stop {
                             return;
                         }
-                        if posted.count == seen {
+                        let count = mb.count.load(Ordering::SeqCst);
+                        if count == seen {
                             continue;
                         }
-                        seen = posted.count;
+                        seen = count;
                         std::mem::swap(&mut posted.input, &mut input);
                     }
                     let done = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        as_member(1, &ex, generation, || pass(&mut input)).1
+                        as_member(1, &ex, || pass(&mut input))
                     }));
-                    match done {
-                        Ok(g) => generation = g,
-                        // The owner sees `broken` and stops waiting; this team is finished.
-                        Err(_) => return,
+                    // After a panic the owner sees `broken` and stops waiting; this team is
+                    // finished.
+                    if done.is_err() {
+                        return;
                     }
                 }
             })?;
         Ok(Team {
             exchange,
             mailbox,
-            generation: 0,
             thread: Some(thread),
         })
     }
@@ -251,16 +239,13 @@ impl<T: Default + Send + 'static> Team<T> {
         }
         {
             let mut posted = lock(&self.mailbox.posted);
-            posted.count += 1;
             fill(&mut posted.input);
-            self.mailbox.count.store(posted.count, Ordering::Release);
+            self.mailbox.count.fetch_add(1, Ordering::SeqCst);
             if self.mailbox.parked.load(Ordering::SeqCst) {
                 self.mailbox.wake.notify_one();
             }
         }
-        let (r, generation) = as_member(0, &self.exchange, self.generation, pass);
-        self.generation = generation;
-        r
+        as_member(0, &self.exchange, pass)
     }
 }
 

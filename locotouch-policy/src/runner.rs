@@ -18,6 +18,7 @@ use crate::error::{PolicyError, Result};
 use crate::optim::Adam;
 use crate::param::Module;
 use crate::ppo::{Ppo, PpoConfig, Rollout, UpdateStats, update_rng};
+use crate::symmetry::SymmetryConfig;
 use crate::tensor::{Par, Threads};
 
 /// Runner settings.
@@ -611,10 +612,14 @@ impl EpisodeWindow {
 }
 
 /// An iteration's PPO figures as [`PpoTrainer`] logs them: the window's returns, the update's
-/// losses, KL, learning rate and gradient norm.
-pub fn ppo_figures(episodes: &EpisodeWindow, u: &UpdateStats) -> Vec<(String, f64)> {
+/// losses, KL, learning rate and gradient norm, and the mirror loss where `symmetry` is on.
+pub fn ppo_figures(
+    episodes: &EpisodeWindow,
+    u: &UpdateStats,
+    symmetry: &SymmetryConfig,
+) -> Vec<(String, f64)> {
     let (ret, len) = episodes.means();
-    vec![
+    let mut figures = vec![
         ("mean_return".to_string(), ret),
         ("mean_episode_length".to_string(), len),
         ("value_loss".to_string(), f64::from(u.value_loss)),
@@ -623,7 +628,11 @@ pub fn ppo_figures(episodes: &EpisodeWindow, u: &UpdateStats) -> Vec<(String, f6
         ("kl".to_string(), f64::from(u.kl)),
         ("learning_rate".to_string(), f64::from(u.learning_rate)),
         ("grad_norm".to_string(), f64::from(u.grad_norm)),
-    ]
+    ];
+    if symmetry.enabled() {
+        figures.push(("mirror_loss".to_string(), f64::from(u.mirror_loss)));
+    }
+    figures
 }
 
 impl Ppo {
@@ -749,10 +758,7 @@ impl<E: VecEnv> Algorithm for PpoTrainer<E> {
             .learn(&mut self.rollout, &mut update_rng(seed), par)?;
         let update_s = t0.elapsed().as_secs_f64();
         let (env_s, inference_s) = self.collector.timings_s();
-        let mut figures = ppo_figures(&self.episodes, &u);
-        if self.ppo.config.symmetry.enabled() {
-            figures.push(("mirror_loss".to_string(), f64::from(u.mirror_loss)));
-        }
+        let mut figures = ppo_figures(&self.episodes, &u, &self.ppo.config.symmetry);
         // Where the iteration's time went (the rest: returns, bookkeeping, logging).
         figures.extend([
             ("time/env_s".to_string(), env_s),

@@ -292,12 +292,7 @@ impl Student {
     ) -> Result<()> {
         let cfg = &self.config;
         let rows = steps * batch;
-        check_len(
-            "student proprioception",
-            rows * cfg.proprio_dim,
-            proprio.len(),
-        )?;
-        check_len("student tactile", rows * cfg.tactile_dim(), tactile.len())?;
+        self.check_inputs(proprio, tactile, rows)?;
         let hd = cfg.memory_hidden;
         if let Some(h) = h0 {
             check_len("student initial memory", batch * hd, h.len())?;
@@ -349,6 +344,17 @@ impl Student {
         self.backbone
             .forward(&cache.backbone_in, rows, &mut cache.backbone, par);
         Ok(())
+    }
+
+    /// Checks `rows` rows of proprioception and tactile input against the configuration.
+    fn check_inputs(&self, proprio: &[f32], tactile: &[f32], rows: usize) -> Result<()> {
+        let cfg = &self.config;
+        check_len(
+            "student proprioception",
+            rows * cfg.proprio_dim,
+            proprio.len(),
+        )?;
+        check_len("student tactile", rows * cfg.tactile_dim(), tactile.len())
     }
 
     fn encode_tactile(&self, tactile: &[f32], rows: usize, cache: &mut StudentCache, par: Par) {
@@ -707,17 +713,8 @@ impl StudentRuntime {
             self.batch * self.student.config.actions,
             actions.len(),
         )?;
-        let cfg = &self.student.config;
-        check_len(
-            "runtime proprioception",
-            self.batch * cfg.proprio_dim,
-            proprio.len(),
-        )?;
-        check_len(
-            "runtime tactile",
-            self.batch * cfg.tactile_dim(),
-            tactile.len(),
-        )?;
+        // Checked before the helper is given the input (its pass must make the same products).
+        self.student.check_inputs(proprio, tactile, self.batch)?;
         let (student, hidden, cache, par, batch) = (
             &self.student,
             &self.hidden,

@@ -36,7 +36,7 @@ use crate::error::{PolicyError, Result};
 /// # }
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "SignedPermutationFields")]
 pub struct SignedPermutation {
     source: Vec<usize>,
     negate: Vec<bool>,
@@ -129,30 +129,50 @@ impl SignedPermutation {
     /// Doubles `rows` (rows of [`SignedPermutation::len`] entries): the map of every row
     /// after them, in order.
     pub fn extend_with_mirror(&self, rows: &mut Vec<f32>) {
-        let n = self.len();
-        if n == 0 {
+        if self.is_empty() {
             return;
         }
         let start = rows.len();
         rows.resize(2 * start, 0.0);
         let (originals, mirrored) = rows.split_at_mut(start);
-        for (row, o) in originals.chunks_exact(n).zip(mirrored.chunks_exact_mut(n)) {
-            self.apply(row, o);
-        }
+        self.map_rows(originals, mirrored);
     }
 
     /// Appends the map of every row of `rows` (rows of [`SignedPermutation::len`] entries)
     /// to `out`.
     pub fn append_rows(&self, rows: &[f32], out: &mut Vec<f32>) {
-        let n = self.len();
-        if n == 0 {
+        if self.is_empty() {
             return;
         }
         let start = out.len();
         out.resize(start + rows.len(), 0.0);
-        for (row, o) in rows.chunks_exact(n).zip(out[start..].chunks_exact_mut(n)) {
+        self.map_rows(rows, &mut out[start..]);
+    }
+
+    /// The map of each row of `rows` into the same row of `out` (rows of
+    /// [`SignedPermutation::len`] entries, not empty).
+    fn map_rows(&self, rows: &[f32], out: &mut [f32]) {
+        let n = self.len();
+        for (row, o) in rows.chunks_exact(n).zip(out.chunks_exact_mut(n)) {
             self.apply(row, o);
         }
+    }
+}
+
+/// A [`SignedPermutation`] as written in a file, checked by [`SignedPermutation::new`] when
+/// read (an index out of range or repeated is an error, not a panic when applied).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SignedPermutationFields {
+    source: Vec<usize>,
+    negate: Vec<bool>,
+}
+
+impl TryFrom<SignedPermutationFields> for SignedPermutation {
+    type Error = PolicyError;
+
+    fn try_from(f: SignedPermutationFields) -> Result<Self> {
+        SignedPermutation::new(f.source, f.negate)
     }
 }
 
@@ -275,6 +295,24 @@ mod tests {
         let mut doubled = vec![1.0, 2.0, 3.0];
         m.extend_with_mirror(&mut doubled);
         assert_eq!(doubled, [1.0, 2.0, 3.0, 2.0, 1.0, -3.0]);
+    }
+
+    #[test]
+    fn a_signed_permutation_read_from_json_is_checked_as_one_built() {
+        let m = SignedPermutation::new(vec![1, 0, 2], vec![false, false, true]).unwrap();
+        let json = serde_json::to_string(&m).unwrap();
+        assert_eq!(serde_json::from_str::<SignedPermutation>(&json).unwrap(), m);
+        for bad in [
+            r#"{"source":[0,5],"negate":[false,false]}"#,
+            r#"{"source":[0,0],"negate":[false,false]}"#,
+            r#"{"source":[1,0],"negate":[false]}"#,
+            r#"{"source":[1,0],"negate":[false,false],"extra":1}"#,
+        ] {
+            assert!(
+                serde_json::from_str::<SignedPermutation>(bad).is_err(),
+                "{bad}"
+            );
+        }
     }
 
     #[test]

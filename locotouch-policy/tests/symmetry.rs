@@ -5,7 +5,7 @@
 
 use locotouch_policy::{
     ActorCritic, ActorCriticConfig, Mirror, Ppo, PpoConfig, Rollout, SignedPermutation,
-    SymmetryConfig, Threads,
+    SymmetryConfig, Threads, UpdateStats,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -143,6 +143,16 @@ fn mirror_error(p: &mut Ppo, m: &Mirror) -> f32 {
         / target.len() as f32
 }
 
+/// One update of each on the same rollout, with the same mini-batch shuffle (`seed`).
+fn update_both(a: &mut Ppo, b: &mut Ppo, r: &Rollout, seed: u64) -> (UpdateStats, UpdateStats) {
+    let par = Threads::Single.par();
+    let update = |p: &mut Ppo| {
+        p.update(r, &mut ChaCha8Rng::seed_from_u64(seed), par)
+            .unwrap()
+    };
+    (update(a), update(b))
+}
+
 #[test]
 fn augmenting_with_a_mirror_that_changes_nothing_is_the_plain_update() {
     let mut plain = ppo(SymmetryConfig::default());
@@ -152,13 +162,7 @@ fn augmenting_with_a_mirror_that_changes_nothing_is_the_plain_update() {
     });
     augmented.set_mirror(identity_mirror()).unwrap();
     let r = rollout(&mut plain, false);
-    let par = Threads::Single.par();
-    let a = plain
-        .update(&r, &mut ChaCha8Rng::seed_from_u64(1), par)
-        .unwrap();
-    let b = augmented
-        .update(&r, &mut ChaCha8Rng::seed_from_u64(1), par)
-        .unwrap();
+    let (a, b) = update_both(&mut plain, &mut augmented, &r, 1);
     // Every mini-batch row twice: the same means, the same gradients.
     assert!(
         (a.surrogate_loss - b.surrogate_loss).abs() < 1e-5,
@@ -185,13 +189,7 @@ fn a_mirror_given_but_unused_changes_no_bit() {
     let mut with = ppo(SymmetryConfig::default());
     with.set_mirror(swap_mirror()).unwrap();
     let r = rollout(&mut plain, false);
-    let par = Threads::Single.par();
-    let a = plain
-        .update(&r, &mut ChaCha8Rng::seed_from_u64(2), par)
-        .unwrap();
-    let b = with
-        .update(&r, &mut ChaCha8Rng::seed_from_u64(2), par)
-        .unwrap();
+    let (a, b) = update_both(&mut plain, &mut with, &r, 2);
     assert_eq!(format!("{a:?}"), format!("{b:?}"));
     assert_eq!(means_on_probes(&mut plain), means_on_probes(&mut with));
 }

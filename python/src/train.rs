@@ -348,11 +348,8 @@ impl NativePpoLearner {
         let (pool, threads) = pool_of(num_threads)?;
         let policy = ActorCritic::new(recipe.policy.clone()).map_err(policy_err)?;
         let mut ppo = Ppo::new(recipe.ppo.clone(), policy).map_err(policy_err)?;
-        if recipe.ppo.symmetry.enabled() {
-            let mirror = locotouch_env::training::mirror(&recipe.env)
-                .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
-            ppo.set_mirror(mirror).map_err(policy_err)?;
-        }
+        locotouch_env::training::set_mirror_if_used(&mut ppo, &recipe.env)
+            .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
         Ok(Self {
             ppo,
             episodes: EpisodeWindow::new(window),
@@ -423,10 +420,7 @@ impl NativePpoLearner {
                 })
             })
             .map_err(policy_err)?;
-        let mut figures = ppo_figures(&self.episodes, &u);
-        if self.ppo.config.symmetry.enabled() {
-            figures.push(("mirror_loss".into(), f64::from(u.mirror_loss)));
-        }
+        let mut figures = ppo_figures(&self.episodes, &u, &self.ppo.config.symmetry);
         figures.push(("time/update_s".into(), update_s));
         Ok(figures)
     }
