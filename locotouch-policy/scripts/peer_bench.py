@@ -21,8 +21,9 @@ ap.add_argument("--jax", choices=["pinned", "plain"], default="pinned",
                 help="pinned: XLA's Eigen thread pool off at 1 thread (the flags this script "
                      "always set); plain: XLA as installed, no flags (what a new user runs), and "
                      "the PPO update also written with optax")
-ap.add_argument("--only", choices=["all", "jax"], default="all",
-                help="jax: the JAX rows alone (the ONNX Runtime rows do not depend on --jax)")
+ap.add_argument("--only", choices=["all", "jax", "onnx"], default="all",
+                help="jax: the JAX rows alone (the ONNX Runtime rows do not depend on --jax); "
+                     "onnx: the ONNX Runtime rows alone")
 args = ap.parse_args()
 if args.jax == "pinned":
     os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=%s" % (
@@ -129,8 +130,10 @@ def onnx_rows():
     print("student_step_b1 %.1f" % median_us(1000, student_step), flush=True)
 
 
-if args.only == "all":
+if args.only in ("all", "onnx"):
     onnx_rows()
+if args.only == "onnx":
+    sys.exit(0)
 
 # JAX: one PPO mini-batch update on 4096 samples (actor + critic forward, clipped surrogate and
 # value loss, entropy, backward, Adam), and one student training step on 16 sequences of 50.

@@ -419,6 +419,24 @@ impl Module for Linear {
     }
 }
 
+/// Batches up to this size run a convolution one sample at a time, each product written in
+/// the output's `[channel, position]` layout; larger batches make one product over every
+/// sample's positions and transpose it (fewer, larger products).
+const PER_SAMPLE_CONV_BATCH: usize = 4;
+
+/// Copies one kernel row of `k` values: the common widths with a fixed length (inline moves,
+/// not a call to `memcpy` for 8-20 bytes).
+#[inline(always)]
+fn copy_kernel_row(dst: &mut [f32], src: &[f32], k: usize) {
+    match k {
+        2 => dst[..2].copy_from_slice(&src[..2]),
+        3 => dst[..3].copy_from_slice(&src[..3]),
+        4 => dst[..4].copy_from_slice(&src[..4]),
+        5 => dst[..5].copy_from_slice(&src[..5]),
+        _ => dst[..k].copy_from_slice(&src[..k]),
+    }
+}
+
 /// 2-D convolution, stride 1, no padding: `[batch, c, h, w] -> [batch, o, h - k + 1, w - k + 1]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Conv2d {
@@ -480,8 +498,8 @@ impl Conv2d {
                     let mut idx = 0;
                     for ch in 0..c {
                         for ky in 0..k {
-                            let src = &xb[ch * h * w + (oy + ky) * w + ox..][..k];
-                            row[idx..idx + k].copy_from_slice(src);
+                            let src = &xb[ch * h * w + (oy + ky) * w + ox..];
+                            copy_kernel_row(&mut row[idx..], src, k);
                             idx += k;
                         }
                     }
@@ -508,6 +526,31 @@ impl Conv2d {
         let ckk = self.in_channels() * k * k;
         self.im2col(x, batch, h, w, cols);
         let rows = batch * oh * ow;
+        let pos = oh * ow;
+        if batch <= PER_SAMPLE_CONV_BATCH {
+            // A control step's few samples: each sample's product is written in the output's
+            // own layout, `[o, pos] = weight [o, ckk] x cols^T`, with no transpose after it
+            // (that scatter was half of a batch-1 convolution's time).
+            for b in 0..batch {
+                let yb = &mut y[b * o * pos..(b + 1) * o * pos];
+                gemm(
+                    yb,
+                    o,
+                    pos,
+                    ckk,
+                    &self.weight.value,
+                    false,
+                    &cols[b * pos * ckk..(b + 1) * pos * ckk],
+                    true,
+                    false,
+                    par,
+                );
+                for (row, &bias) in yb.chunks_exact_mut(pos).zip(&self.bias.value) {
+                    row.iter_mut().for_each(|v| *v += bias);
+                }
+            }
+            return;
+        }
         tmp.resize(rows * o, 0.0);
         gemm(
             tmp,
@@ -522,7 +565,6 @@ impl Conv2d {
             par,
         );
         // [b, pos, o] -> [b, o, pos] plus bias.
-        let pos = oh * ow;
         for b in 0..batch {
             for p in 0..pos {
                 let src = &tmp[(b * pos + p) * o..][..o];

@@ -215,6 +215,33 @@ fn conv2d_backward_matches_finite_differences() {
 }
 
 #[test]
+fn conv2d_over_a_large_batch_gives_each_sample_what_it_gives_alone() {
+    // A few samples run one product each in the output's layout, a larger batch one product
+    // over every sample and a transpose: both must give each sample the same output.
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let (b, c, o, h, wd, k) = (9, 2, 24, 17, 13, 4);
+    let conv = Conv2d::new("c", c, o, k, &mut rng);
+    let (oh, ow) = conv.output_size(h, wd);
+    let x = rand_vec(b * c * h * wd, &mut rng);
+    let (mut cols, mut tmp) = (Vec::new(), Vec::new());
+    let mut batched = vec![0.0; b * o * oh * ow];
+    conv.forward(&x, b, h, wd, &mut batched, &mut cols, &mut tmp, Par::Seq);
+    for s in 0..b {
+        let mut alone = vec![0.0; o * oh * ow];
+        let xs = &x[s * c * h * wd..(s + 1) * c * h * wd];
+        conv.forward(xs, 1, h, wd, &mut alone, &mut cols, &mut tmp, Par::Seq);
+        let ys = &batched[s * o * oh * ow..(s + 1) * o * oh * ow];
+        for (a, z) in alone.iter().zip(ys) {
+            assert!(
+                (a - z).abs() <= 1e-5 * (1.0 + z.abs()),
+                "sample {s}: {a} vs {z}"
+            );
+        }
+        assert!(alone.iter().any(|v| *v != 0.0));
+    }
+}
+
+#[test]
 fn maxpool_backward_routes_to_the_maximum() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let (bc, h, w) = (3, 5, 4);
