@@ -7,7 +7,7 @@
 use rand::Rng;
 
 use crate::param::{Module, Param};
-use crate::tensor::{Par, gemm};
+use crate::tensor::{FEW_ROWS, Par, gemm};
 
 /// Elementwise nonlinearities.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -945,24 +945,31 @@ impl Gru {
         for row in scratch.gi.chunks_exact_mut(g) {
             row.copy_from_slice(&self.bias_ih.value);
         }
-        gemm(
-            &mut scratch.gi,
-            rows,
-            g,
-            i,
-            x_all,
-            false,
-            &self.weight_ih.value,
-            true,
-            true,
-            par,
-        );
+        // A batch of a few rows has its products made by the few-row kernel (`gemm`), as
+        // `Gru::step` makes them: the input projection one step at a time and the recurrent
+        // weight as stored, so that the sequence is the steps to the bit at every batch.
+        let few = batch <= FEW_ROWS;
+        let (per_step, block) = if few { (steps, batch) } else { (1, rows) };
+        for t in 0..per_step {
+            gemm(
+                &mut scratch.gi[t * block * g..(t + 1) * block * g],
+                block,
+                g,
+                i,
+                &x_all[t * block * i..(t + 1) * block * i],
+                false,
+                &self.weight_ih.value,
+                true,
+                true,
+                par,
+            );
+        }
         scratch.gh.resize(batch * g, 0.0);
-        // The recurrent product of a few rows streams the whole weight each step; stored
+        // The recurrent product of more rows streams the whole weight each step; stored
         // `[hidden, 3 hidden]` it needs no repacking (same products, same bits: 2-3x faster at
-        // batch 4 on AVX-512).
+        // batch 4 on AVX-512 through faer, before the few-row kernel).
         let mut weight_hh_t = std::mem::take(&mut scratch.weight_hh_t);
-        let (weight_hh, trans_b): (&[f32], bool) = if steps >= TRANSPOSE_FROM_STEPS {
+        let (weight_hh, trans_b): (&[f32], bool) = if steps >= TRANSPOSE_FROM_STEPS && !few {
             transpose_into(&self.weight_hh.value, g, hd, &mut weight_hh_t);
             (&weight_hh_t, false)
         } else {
@@ -1275,9 +1282,13 @@ mod gru_tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         // Wide enough for the products' SIMD kernels; long enough for the transposed weight
         // (and one sequence too short for it).
-        let (inputs, hidden, batch) = (24, 80, 4);
+        // A batch of a few rows (the few-row kernel's products) and a larger one (faer's).
+        let (inputs, hidden) = (24, 80);
         let gru = Gru::new("g", inputs, hidden, &mut rng);
-        for steps in [TRANSPOSE_FROM_STEPS - 1, 9] {
+        for (batch, steps) in [4, FEW_ROWS + 2]
+            .into_iter()
+            .flat_map(|b| [(b, TRANSPOSE_FROM_STEPS - 1), (b, 9)])
+        {
             let x: Vec<f32> = (0..steps * batch * inputs)
                 .map(|_| rng.random_range(-1.0..1.0))
                 .collect();
@@ -1306,7 +1317,7 @@ mod gru_tests {
                 &mut GruScratch::default(),
                 Par::Seq,
             );
-            assert_eq!(whole, stepped, "{steps} steps");
+            assert_eq!(whole, stepped, "batch {batch}, {steps} steps");
         }
     }
 

@@ -44,6 +44,7 @@ pub fn gemm(
     debug_assert_eq!(c.len(), m * n);
     debug_assert_eq!(a.len(), m * k);
     debug_assert_eq!(b.len(), k * n);
+    let (a_slice, b_slice) = (a, b);
     let beta = if accumulate {
         Accum::Add
     } else {
@@ -73,7 +74,16 @@ pub fn gemm(
         // they trade; otherwise one after the other. Either way the bits are the same.
         let half = (n / 2).next_multiple_of(COLUMN_ALIGN);
         let rank = crate::pair::rank();
-        {
+        if !trans_a && trans_b {
+            // Rows of `b` stored contiguously (a layer's weight): dot products, every output
+            // computed alike whatever the range it falls in.
+            let (c_all, a_rows, b_rows) = (&mut *c, a_slice, b_slice);
+            for (member, cols) in [(0, 0..half), (1, half..n)] {
+                if rank.is_none_or(|r| r == member) {
+                    few_rows_dot(c_all, m, n, k, a_rows, b_rows, accumulate, cols);
+                }
+            }
+        } else {
             let (dst_left, dst_right) = dst.split_at_col_mut(half);
             let (b_left, b_right) = b.split_at_col(half);
             if rank != Some(1) {
@@ -88,9 +98,132 @@ pub fn gemm(
         }
         return;
     }
+    if m <= FEW_ROWS && !trans_a && trans_b {
+        few_rows_dot(c, m, n, k, a_slice, b_slice, accumulate, 0..n);
+        return;
+    }
     // Other small products lose more to thread hand-off than they gain.
     let par = if m * n * k < (1 << 20) { Par::Seq } else { par };
     matmul(dst, beta, a, b, 1.0f32, par);
+}
+
+/// `c[r, j] (+)= sum_p a[r, p] b[j, p]` for the rows `r < m <= 4` of `a` (`m x k`, row-major)
+/// and the output columns `j` in `cols`, `b` stored `n x k` (a layer's weight, `[out, in]`):
+/// dot products of contiguous rows in the widest vectors the CPU has (pulp's dispatch, as
+/// the activations). Four rows of `b` are read at a time and each is used for every row of
+/// `a`, so the weight is streamed once. Every output is computed by the same sequence of
+/// operations (lane-wise fused multiply-adds in order, the tail through a zero-padded load,
+/// then one horizontal sum) wherever it falls in `cols`: a product split by columns has the
+/// bits of the whole.
+#[allow(clippy::too_many_arguments)]
+fn few_rows_dot(
+    c: &mut [f32],
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    b: &[f32],
+    accumulate: bool,
+    cols: std::ops::Range<usize>,
+) {
+    struct Dot<'a> {
+        c: &'a mut [f32],
+        m: usize,
+        n: usize,
+        k: usize,
+        a: &'a [f32],
+        b: &'a [f32],
+        accumulate: bool,
+        cols: std::ops::Range<usize>,
+    }
+    impl pulp::WithSimd for Dot<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, simd: S) {
+            match self.m {
+                1 => dot_rows::<S, 1>(simd, self),
+                2 => dot_rows::<S, 2>(simd, self),
+                3 => dot_rows::<S, 3>(simd, self),
+                _ => dot_rows::<S, 4>(simd, self),
+            }
+        }
+    }
+    #[inline(always)]
+    fn dot_rows<S: pulp::Simd, const M: usize>(simd: S, d: Dot<'_>) {
+        let Dot {
+            c,
+            m: _,
+            n,
+            k,
+            a,
+            b,
+            accumulate,
+            cols,
+        } = d;
+        let x: [(&[S::f32s], &[f32]); M] =
+            std::array::from_fn(|r| S::as_simd_f32s(&a[r * k..(r + 1) * k]));
+        let x_tail: [S::f32s; M] = std::array::from_fn(|r| simd.partial_load_f32s(x[r].1));
+        let chunks = x[0].0.len();
+        let mut store = |j: usize, sums: [f32; M]| {
+            for (r, s) in sums.into_iter().enumerate() {
+                let out = &mut c[r * n + j];
+                *out = if accumulate { *out + s } else { s };
+            }
+        };
+        let mut j = cols.start;
+        while j + 4 <= cols.end {
+            let w: [(&[S::f32s], &[f32]); 4] =
+                std::array::from_fn(|q| S::as_simd_f32s(&b[(j + q) * k..(j + q + 1) * k]));
+            let mut acc = [[simd.splat_f32s(0.0); 4]; M];
+            for i in 0..chunks {
+                for q in 0..4 {
+                    let wv = w[q].0[i];
+                    for r in 0..M {
+                        acc[r][q] = simd.mul_add_f32s(x[r].0[i], wv, acc[r][q]);
+                    }
+                }
+            }
+            for q in 0..4 {
+                let wt = simd.partial_load_f32s(w[q].1);
+                let mut sums = [0.0; M];
+                for r in 0..M {
+                    sums[r] = simd.reduce_sum_f32s(simd.mul_add_f32s(x_tail[r], wt, acc[r][q]));
+                }
+                store(j + q, sums);
+            }
+            j += 4;
+        }
+        while j < cols.end {
+            let (w, w_tail) = S::as_simd_f32s(&b[j * k..(j + 1) * k]);
+            let mut acc = [simd.splat_f32s(0.0); M];
+            for (i, &wv) in w.iter().enumerate() {
+                for r in 0..M {
+                    acc[r] = simd.mul_add_f32s(x[r].0[i], wv, acc[r]);
+                }
+            }
+            let wt = simd.partial_load_f32s(w_tail);
+            let mut sums = [0.0; M];
+            for r in 0..M {
+                sums[r] = simd.reduce_sum_f32s(simd.mul_add_f32s(x_tail[r], wt, acc[r]));
+            }
+            store(j, sums);
+            j += 1;
+        }
+    }
+    debug_assert!(m <= FEW_ROWS && cols.end <= n);
+    if m == 0 || cols.is_empty() {
+        return;
+    }
+    pulp::Arch::new().dispatch(Dot {
+        c,
+        m,
+        n,
+        k,
+        a,
+        b,
+        accumulate,
+        cols,
+    });
 }
 
 /// Products of at most this many rows are split by output columns (see [`gemm`]).
@@ -172,6 +305,52 @@ mod tests {
                 for (x, y) in c.iter().zip(&naive) {
                     assert!((x - 2.0 * y).abs() < 1e-4);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_few_rows_dot_products_match_the_library_product_and_any_column_range_its_bits() {
+        for (m, n, k) in [
+            (1, 1, 1),
+            (1, 7, 15),
+            (2, 9, 16),
+            (3, 13, 17),
+            (4, 70, 348),
+            (1, 37, 64),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.61).cos()).collect();
+            let bt: Vec<f32> = (0..n * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            // faer's product of the same operands.
+            let mut reference = vec![0.25f32; m * n];
+            matmul(
+                MatMut::from_row_major_slice_mut(&mut reference, m, n),
+                Accum::Add,
+                MatRef::from_row_major_slice(&a, m, k),
+                MatRef::from_row_major_slice(&bt, n, k).transpose(),
+                1.0f32,
+                Par::Seq,
+            );
+            let mut whole = vec![0.25f32; m * n];
+            few_rows_dot(&mut whole, m, n, k, &a, &bt, true, 0..n);
+            for (x, y) in whole.iter().zip(&reference) {
+                assert!(
+                    (x - y).abs() <= 1e-5 * (1.0 + y.abs() * k as f32),
+                    "{m}x{n}x{k}: {x} against {y}"
+                );
+            }
+            // Computed in pieces that cut the groups of four anywhere: the same bits.
+            let mut pieces = vec![0.25f32; m * n];
+            let cuts = [0, n / 3, n / 3 + 1, n];
+            for w in cuts.windows(2) {
+                few_rows_dot(&mut pieces, m, n, k, &a, &bt, true, w[0]..w[1]);
+            }
+            assert_eq!(whole, pieces, "{m}x{n}x{k}");
+            // Replacing instead of accumulating.
+            let mut replaced = vec![f32::NAN; m * n];
+            few_rows_dot(&mut replaced, m, n, k, &a, &bt, false, 0..n);
+            for (x, y) in replaced.iter().zip(&reference) {
+                assert!((x + 0.25 - y).abs() <= 1e-5 * (1.0 + y.abs() * k as f32));
             }
         }
     }
