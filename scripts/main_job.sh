@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The project's own result in minutes on a fresh machine: the paper's success table for the
-# shipped teacher and student (200 trajectories per task; --full for the paper's 8,000), and
-# the deployment demo on the simulated Go1 (the shipped student carries a cylinder drawn from
+# shipped teacher and student (models/table_teacher, models/table_student: what
+# scripts/train_table.sh trained from nothing and locotouch-models embeds; 200 trajectories per
+# task, --full for the paper's 8,000), and the deployment demo on the simulated Go1 (the paper
+# recipe's student, models/student, carries a cylinder drawn from
 # the training distribution: stand up, load, 6 m at 0.3 m/s with the heading held, a 90 degree
 # turn, stop, lie down), recorded for the discrepancy workflow (`sim_gap --measured out/deploy.jsonl`).
 # Writes out/results.md, out/eval_*.json, out/deploy.{jsonl,png,json,txt}.
@@ -19,7 +21,7 @@ mkdir -p "$out"
 rm -f "$out/results.md"
 cargo build --release --example evaluate --example deploy
 bin="${CARGO_TARGET_DIR:-target}/release/examples"
-for model in teacher_warm student; do
+for model in table_teacher table_student; do
   "$bin/evaluate" --model "models/$model" --trajectories "$trajectories" --worlds "$worlds" \
     --json "$out/eval_$model.json" --markdown "$out/results.md"
 done

@@ -30,12 +30,15 @@
 //! ## What is in it
 //! | model | repository directory | checkpoint | measured (8,000 trajectories a task) |
 //! | --- | --- | --- | --- |
-//! | [`TEACHER`] | `models/teacher_warm` | `ppo_last.safetensors`: actor, critic and action std of the last PPO iteration, without the optimizer's state (1.07 MB) | B-5s 100.00, B-10s 99.99, T-5s 99.66, T-10s 99.01 % |
-//! | [`STUDENT`] | `models/student` | `student.safetensors`: the Conv-GRU student (5.69 MB) | B-5s 100.00, B-10s 99.97, T-5s 98.81, T-10s 96.65 % |
+//! | [`TEACHER`] | `models/table_teacher` | `ppo_last.safetensors`: actor, critic and action std of the last PPO iteration, without the optimizer's state (1.07 MB) | B-5s 100.00, B-10s 100.00, T-5s 100.00, T-10s 100.00 % |
+//! | [`STUDENT`] | `models/table_student` | `student.safetensors`: the Conv-GRU student (5.69 MB) | B-5s 100.00, B-10s 99.99, T-5s 100.00, T-10s 99.97 % |
 //!
-//! The optimizer's state is left out of the teacher (a resumed training run needs the full
-//! checkpoint of the repository's `models/teacher_warm`); the policy's tensors are the same
-//! bytes. The evaluations were measured with the repository's rapier fork; the docs of
+//! Both come from one run of the repository's `scripts/train_table.sh` from nothing (its
+//! defaults, on a 2-core CPU: locomotion 20 min, the teacher 20 min from it, the student 23 min
+//! from the teacher). Until 2026-12-25 the crate shipped the paper recipe's `models/teacher_warm`
+//! and `models/student` (99.01 and 96.65 % T-10s), which stay in the repository. The optimizer's
+//! state is left out of the teacher (a resumed training run needs the full checkpoint of the
+//! repository's `models/table_teacher`); the policy's tensors are the same bytes. The evaluations were measured with the repository's rapier fork; the docs of
 //! `locotouch-env` give the figures on the released rapier beside them.
 
 #![cfg_attr(docsrs, feature(doc_cfg))]
@@ -84,7 +87,7 @@ pub struct ShippedModel {
     files: &'static [ModelFile],
 }
 
-/// The transport teacher (the repository's `models/teacher_warm`): PPO with the object's
+/// The transport teacher (the repository's `models/table_teacher`): PPO with the object's
 /// state in the actor's input, [256, 128, 64] networks.
 pub static TEACHER: ShippedModel = ShippedModel {
     name: "teacher",
@@ -107,7 +110,7 @@ pub static TEACHER: ShippedModel = ShippedModel {
     ],
 };
 
-/// The tactile student (the repository's `models/student`): a Conv-GRU on proprioception and
+/// The tactile student (the repository's `models/table_student`): a Conv-GRU on proprioception and
 /// the taxel map, distilled from [`TEACHER`] by BC + DAgger.
 pub static STUDENT: ShippedModel = ShippedModel {
     name: "student",
@@ -265,9 +268,9 @@ mod tests {
     #[test]
     fn the_measured_success_is_read_from_the_evaluation() {
         let [b5, b10, t5, t10] = TEACHER.success_pct().expect("teacher evaluation");
-        assert_eq!((b5, b10, t5, t10), (100.0, 99.9875, 99.6625, 99.0125));
+        assert_eq!((b5, b10, t5, t10), (100.0, 100.0, 100.0, 100.0));
         let s = STUDENT.success_pct().expect("student evaluation");
-        assert_eq!(s[3], 96.65);
+        assert_eq!(s[3], 99.975);
     }
 
     #[test]

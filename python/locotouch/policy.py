@@ -116,8 +116,8 @@ def load_policy(
 
 
 def shipped_policy(name: str = "teacher", dir: str | os.PathLike[str] | None = None, num_threads: int = 1) -> Policy:
-    """A policy shipped inside the package (`teacher`: B-5s 100.00, B-10s 99.99, T-5s 99.66,
-    T-10s 99.01 % over 8,000 trajectories a task; `student`: 100.00, 99.97, 98.81, 96.65 %),
+    """A policy shipped inside the package (`teacher`: B-5s 100.00, B-10s 100.00, T-5s 100.00,
+    T-10s 100.00 % over 8,000 trajectories a task; `student`: 100.00, 99.99, 100.00, 99.97 %),
     unpacked into `dir` (default: a directory under the system's temporary directory)."""
     base = Path(dir) if dir is not None else Path(tempfile.gettempdir()) / f"locotouch-models-{_native.__version__}"
     return load_policy(_native.unpack_shipped(name, os.fspath(base)), num_threads=num_threads)

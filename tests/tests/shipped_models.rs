@@ -72,18 +72,38 @@ fn the_warm_started_teacher_carries_the_cylinder_under_its_commands() {
     assert_success_floor("teacher_warm", TEACHER_WARM_FLOOR_PCT);
 }
 
+/// The table teacher (`scripts/train_table.sh` from nothing, 40 min; 100 % on every column
+/// over 1,000 trajectories, models/table_teacher/eval_teacher.json): two failures in 24 pass.
+#[test]
+fn the_table_teacher_carries_the_cylinder_under_its_commands() {
+    assert_success_floor("table_teacher", TEACHER_WARM_FLOOR_PCT);
+}
+
 /// Success floors of the shipped student for 24 trajectories per task, a margin below what it
 /// measured on 500 each (100 / 99.8 / 98.2 / 96.6 %, models/student/eval_student.json).
 const STUDENT_FLOOR_PCT: [f64; 4] = [90.0, 90.0, 85.0, 85.0];
 
-#[test]
-fn the_shipped_student_carries_the_cylinder_by_touch() {
-    let dir = model_dir("student");
+/// The table student (99.99 / 100 / 99.97 % over 8,000 trajectories a task,
+/// models/table_student/eval_student_8000.json): two failures in 24 pass.
+const TABLE_STUDENT_FLOOR_PCT: [f64; 4] = [90.0, 90.0, 90.0, 90.0];
+
+fn assert_student_floor(name: &str, floor: [f64; 4]) {
+    let dir = model_dir(name);
     let recipe = DistillRecipe::load(&dir).unwrap();
     let student = load_student(&recipe, &dir.join("student.safetensors")).unwrap();
     let mut policy = StudentPolicy::new(student, recipe.distill_env.tactile, Threads::Single);
     let table = evaluate(&recipe.env, &mut policy, &eval_config(24)).unwrap();
-    assert_floor("student", &table, STUDENT_FLOOR_PCT);
+    assert_floor(name, &table, floor);
+}
+
+#[test]
+fn the_shipped_student_carries_the_cylinder_by_touch() {
+    assert_student_floor("student", STUDENT_FLOOR_PCT);
+}
+
+#[test]
+fn the_table_student_carries_the_cylinder_by_touch() {
+    assert_student_floor("table_student", TABLE_STUDENT_FLOOR_PCT);
 }
 
 /// Drives a shipped policy with one fixed command for 6 s (the first 2 s ignored) and returns
@@ -141,12 +161,13 @@ fn the_shipped_walking_policies_follow_their_commands() {
     }
 }
 
-/// The models crate ships the repository's models: the student's files to the byte, the
+/// The models crate ships the repository's table models (`scripts/train_table.sh`'s run,
+/// `models/table_teacher` and `models/table_student`): the student's files to the byte, the
 /// teacher's recipe and evaluation to the byte and its checkpoint with every tensor of the
 /// policy equal to the full checkpoint's (only the optimizer's state left out).
 #[test]
 fn the_models_crate_ships_the_repositorys_policies() {
-    let student = model_dir("student");
+    let student = model_dir("table_student");
     for f in locotouch_models::STUDENT.files() {
         assert_eq!(
             std::fs::read(student.join(f.name)).unwrap(),
@@ -155,7 +176,7 @@ fn the_models_crate_ships_the_repositorys_policies() {
             f.name
         );
     }
-    let teacher = model_dir("teacher_warm");
+    let teacher = model_dir("table_teacher");
     for name in ["config.json", "eval_teacher_8000.json"] {
         assert_eq!(
             std::fs::read(teacher.join(name)).unwrap(),
