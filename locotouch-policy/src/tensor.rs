@@ -44,67 +44,69 @@ pub fn gemm(
     debug_assert_eq!(c.len(), m * n);
     debug_assert_eq!(a.len(), m * k);
     debug_assert_eq!(b.len(), k * n);
-    let (a_slice, b_slice) = (a, b);
-    let beta = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
-    let dst = MatMut::from_row_major_slice_mut(c, m, n);
-    let a = if trans_a {
-        MatRef::from_row_major_slice(a, k, m).transpose()
-    } else {
-        MatRef::from_row_major_slice(a, m, k)
-    };
-    let b = if trans_b {
-        MatRef::from_row_major_slice(b, n, k).transpose()
-    } else {
-        MatRef::from_row_major_slice(b, k, n)
-    };
     if k == 0 {
         if !accumulate {
-            c_fill_zero(dst);
+            c.fill(0.0);
         }
         return;
     }
-    if m <= FEW_ROWS && n >= 2 * COLUMN_ALIGN && m * n * k >= SPLIT_MIN_PRODUCT {
-        // A product of a few rows (a batch-1 control step) streams the whole weight for little
-        // arithmetic. It is computed in two halves of its output columns, always: in a team
-        // of two threads (`pair`, a runtime with two threads) each member computes one and
-        // they trade; otherwise one after the other. Either way the bits are the same.
-        let half = (n / 2).next_multiple_of(COLUMN_ALIGN);
-        let rank = crate::pair::rank();
-        if !trans_a && trans_b {
-            // Rows of `b` stored contiguously (a layer's weight): dot products, every output
-            // computed alike whatever the range it falls in.
-            let (c_all, a_rows, b_rows) = (&mut *c, a_slice, b_slice);
+    let few = m <= FEW_ROWS;
+    // A product of a few rows (a batch-1 control step) streams the whole weight for little
+    // arithmetic. A large one is computed in two halves of its output columns, always: in a
+    // team of two threads (`pair`, a runtime with two threads) each member computes one and
+    // they trade; otherwise one after the other. Either way the bits are the same.
+    let split = few && n >= 2 * COLUMN_ALIGN && m * n * k >= SPLIT_MIN_PRODUCT;
+    let half = (n / 2).next_multiple_of(COLUMN_ALIGN);
+    let rank = if split { crate::pair::rank() } else { None };
+    // This member's column ranges: both halves, one after the other, without a team.
+    let computes = |member: usize| rank.is_none_or(|r| r == member);
+    if few && !trans_a && trans_b {
+        // Rows of `b` stored contiguously (a layer's weight): dot products, every output
+        // computed alike whatever the range it falls in.
+        if split {
             for (member, cols) in [(0, 0..half), (1, half..n)] {
-                if rank.is_none_or(|r| r == member) {
-                    few_rows_dot(c_all, m, n, k, a_rows, b_rows, accumulate, cols);
+                if computes(member) {
+                    few_rows_dot(c, m, n, k, a, b, accumulate, cols);
                 }
             }
         } else {
+            few_rows_dot(c, m, n, k, a, b, accumulate, 0..n);
+        }
+    } else {
+        let beta = if accumulate {
+            Accum::Add
+        } else {
+            Accum::Replace
+        };
+        let dst = MatMut::from_row_major_slice_mut(c, m, n);
+        let a = if trans_a {
+            MatRef::from_row_major_slice(a, k, m).transpose()
+        } else {
+            MatRef::from_row_major_slice(a, m, k)
+        };
+        let b = if trans_b {
+            MatRef::from_row_major_slice(b, n, k).transpose()
+        } else {
+            MatRef::from_row_major_slice(b, k, n)
+        };
+        if split {
             let (dst_left, dst_right) = dst.split_at_col_mut(half);
             let (b_left, b_right) = b.split_at_col(half);
-            if rank != Some(1) {
+            if computes(0) {
                 matmul(dst_left, beta, a, b_left, 1.0f32, Par::Seq);
             }
-            if rank != Some(0) {
+            if computes(1) {
                 matmul(dst_right, beta, a, b_right, 1.0f32, Par::Seq);
             }
+        } else {
+            // Other small products lose more to thread hand-off than they gain.
+            let par = if m * n * k < (1 << 20) { Par::Seq } else { par };
+            matmul(dst, beta, a, b, 1.0f32, par);
         }
-        if rank.is_some() {
-            crate::pair::trade(c, m, n, half);
-        }
-        return;
     }
-    if m <= FEW_ROWS && !trans_a && trans_b {
-        few_rows_dot(c, m, n, k, a_slice, b_slice, accumulate, 0..n);
-        return;
+    if rank.is_some() {
+        crate::pair::trade(c, m, n, half);
     }
-    // Other small products lose more to thread hand-off than they gain.
-    let par = if m * n * k < (1 << 20) { Par::Seq } else { par };
-    matmul(dst, beta, a, b, 1.0f32, par);
 }
 
 /// `c[r, j] (+)= sum_p a[r, p] b[j, p]` for the rows `r < m <= 4` of `a` (`m x k`, row-major)
@@ -233,10 +235,6 @@ pub(crate) const FEW_ROWS: usize = 4;
 const SPLIT_MIN_PRODUCT: usize = 1 << 16;
 /// Column halves start on a multiple of this (whole SIMD registers of f32 on AVX-512).
 const COLUMN_ALIGN: usize = 16;
-
-fn c_fill_zero(mut m: MatMut<'_, f32>) {
-    m.fill(0.0);
-}
 
 /// How many blocks of rows a batch is split into for `par`: one per thread, each of at least
 /// [`MIN_ROWS_PER_THREAD`] rows (one block: run on the calling thread, the products left to
