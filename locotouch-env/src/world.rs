@@ -33,9 +33,10 @@
 //! final workspace opts into with a `[patch.crates-io]` entry. The build script detects the
 //! fork by its `links` marker; [`RAPIER_BUILD`] says which one this build has. On the fork
 //! the world predicts link-link contacts over `self_contact_prediction_m` and builds joint
-//! rows once per physics step ([`PhysicsConfig::joint_rows`]); on the release every pair is
-//! predicted over `contact_prediction_m` and the rows are rebuilt every substep
-//! ([`PhysicsConfig::joint_rows_in_effect`]). The task, the robot, the contacts and the solver
+//! rows once per physics step ([`PhysicsConfig::joint_rows`]) and relaxes once per step
+//! ([`PhysicsConfig::relax_pass`]); on the release every pair is predicted over
+//! `contact_prediction_m`, the rows are rebuilt and relaxed every substep
+//! ([`PhysicsConfig::joint_rows_in_effect`], [`PhysicsConfig::relax_pass_in_effect`]). The task, the robot, the contacts and the solver
 //! are the same; the rollouts' bits, and the speed, differ.
 
 use std::collections::HashMap;
@@ -83,6 +84,27 @@ pub enum JointRowUpdate {
     OncePerStep,
     /// Rebuilt at every substep (rapier's own scheme), at about a fifth more cost per physics
     /// step on the MuJoCo peer's scene.
+    EverySubstep,
+}
+
+/// When the solver runs its unbiased (relax) pass within a physics step of several substeps.
+///
+/// Each substep solves the joints and contacts with a bias that corrects their position error,
+/// integrates the positions from those velocities, and may then solve again without the bias,
+/// so that the correction does not stay in the bodies' momentum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum RelaxPass {
+    /// At the step's last substep only, as PhysX's TGS solver (the authors' simulator) runs its
+    /// velocity iterations once per step after its position iterations: the earlier substeps
+    /// carry the biased velocities into the next one, whose biased pass measures the position
+    /// error anew, and solve friction in their biased pass. About a seventh less cost per
+    /// physics step on the MuJoCo peer's scene than [`Self::EverySubstep`], with the joints held
+    /// as tightly (`tests/physics.rs`) and the shipped policies' scores unchanged
+    /// (docs/performance.md).
+    #[default]
+    LastSubstep,
+    /// After every substep (rapier's own scheme, Box2D's "soft step"), friction in the relax
+    /// pass only.
     EverySubstep,
 }
 
@@ -214,6 +236,10 @@ pub struct PhysicsConfig {
     /// which needs the rapier fork ([`RAPIER_BUILD`]); the released rapier rebuilds them at
     /// every substep whatever this says ([`PhysicsConfig::joint_rows_in_effect`]).
     pub joint_rows: JointRowUpdate,
+    /// When the solver's unbiased (relax) pass runs. Default [`RelaxPass::LastSubstep`], which
+    /// needs the rapier fork ([`RAPIER_BUILD`]); the released rapier relaxes after every
+    /// substep whatever this says ([`PhysicsConfig::relax_pass_in_effect`]).
+    pub relax_pass: RelaxPass,
 }
 
 impl PhysicsConfig {
@@ -242,6 +268,15 @@ impl PhysicsConfig {
             RapierBuild::Released => JointRowUpdate::EverySubstep,
         }
     }
+
+    /// The relax-pass scheme the world runs with this configuration: `relax_pass` on the
+    /// fork, [`RelaxPass::EverySubstep`] on the released rapier (which has only that).
+    pub fn relax_pass_in_effect(&self) -> RelaxPass {
+        match RAPIER_BUILD {
+            RapierBuild::Patched => self.relax_pass,
+            RapierBuild::Released => RelaxPass::EverySubstep,
+        }
+    }
 }
 
 /// Which rapier3d the world was compiled against. The task, the robot, the contacts and the
@@ -252,7 +287,9 @@ impl PhysicsConfig {
 ///   and every pair with the ground or the object over `contact_prediction_m`; the release
 ///   predicts every pair over `contact_prediction_m`;
 /// - joint rows: the fork builds them once per physics step (`PhysicsConfig::joint_rows`);
-///   the release rebuilds them at every substep ([`JointRowUpdate::EverySubstep`]).
+///   the release rebuilds them at every substep ([`JointRowUpdate::EverySubstep`]);
+/// - the relax pass: the fork runs it at a step's last substep (`PhysicsConfig::relax_pass`);
+///   the release after every substep ([`RelaxPass::EverySubstep`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum RapierBuild {
     /// rapier3d from crates.io, as `cargo add locotouch-env` gives it.
@@ -289,6 +326,7 @@ impl Default for PhysicsConfig {
             self_contact_prediction_m: 0.005,
             continuous_collision: false,
             joint_rows: JointRowUpdate::OncePerStep,
+            relax_pass: RelaxPass::LastSubstep,
         }
     }
 }
@@ -931,6 +969,7 @@ impl World {
         #[cfg(rapier_patched)]
         {
             params.refresh_joint_biases = config.joint_rows == JointRowUpdate::OncePerStep;
+            params.relax_last_substep_only = config.relax_pass == RelaxPass::LastSubstep;
         }
         // Recycled contact pairs keep their points while the pair moves less than 5 cm: stale
         // skin contacts and foot touchdowns (measured: the skin read 0.4 N of a 16 N object, and

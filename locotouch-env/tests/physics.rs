@@ -2,7 +2,9 @@
 //! robustness, snapshots, determinism.
 #![allow(clippy::unwrap_used, clippy::needless_range_loop)]
 
-use locotouch_env::world::{JointRowUpdate, ObjectShape, ObjectSpec, PhysicsConfig, World};
+use locotouch_env::world::{
+    JointRowUpdate, ObjectShape, ObjectSpec, PhysicsConfig, RelaxPass, World,
+};
 use locotouch_env::{BatchEnv, EnvConfig, TransportEnv, default_joint_pos};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -58,12 +60,8 @@ fn robot_holds_its_default_pose_for_10_s_without_falling_or_drifting() {
 
 /// 2 s of the Go1 swinging every joint by 0.1 rad about its default angle at 1.5 Hz: the
 /// worst joint gap over the run (m), the final joint angles and the final base position.
-fn swing_for_2_s(joint_rows: JointRowUpdate) -> (f32, [f32; 12], [f32; 3]) {
-    let mut w = World::go1(PhysicsConfig {
-        joint_rows,
-        ..PhysicsConfig::default()
-    })
-    .unwrap();
+fn swing_for_2_s(physics: PhysicsConfig) -> (f32, [f32; 12], [f32; 3]) {
+    let mut w = World::go1(physics).unwrap();
     let d = default_joint_pos();
     let mut worst_gap = 0.0f32;
     for i in 0..400 {
@@ -78,11 +76,16 @@ fn swing_for_2_s(joint_rows: JointRowUpdate) -> (f32, [f32; 12], [f32; 3]) {
 
 #[test]
 fn joint_rows_built_once_per_step_hold_the_joints_as_rows_rebuilt_every_substep_do() {
-    // Measured: worst gaps 2.98 mm (once per step) and 3.03 mm (every substep); after 2 s the
-    // joints differ by at most 0.0033 rad and the base by 0.8 mm. A bias measured from the
-    // wrong poses or orthogonalized wrongly lets the joints drift apart step after step.
-    let (gap_once, q_once, base_once) = swing_for_2_s(JointRowUpdate::OncePerStep);
-    let (gap_every, q_every, base_every) = swing_for_2_s(JointRowUpdate::EverySubstep);
+    // Measured (relaxing at the last substep, the default): worst gaps 2.98 mm (once per step)
+    // and 2.86 mm (every substep); with a relax pass at every substep 3.43 and 3.03 mm. A bias
+    // measured from the wrong poses or orthogonalized wrongly lets the joints drift apart step
+    // after step.
+    let with = |joint_rows| PhysicsConfig {
+        joint_rows,
+        ..PhysicsConfig::default()
+    };
+    let (gap_once, q_once, base_once) = swing_for_2_s(with(JointRowUpdate::OncePerStep));
+    let (gap_every, q_every, base_every) = swing_for_2_s(with(JointRowUpdate::EverySubstep));
     assert!(
         gap_once < 1.2 * gap_every + 2e-4,
         "worst joint gap {gap_once} m once per step, {gap_every} m every substep"
@@ -99,6 +102,37 @@ fn joint_rows_built_once_per_step_hold_the_joints_as_rows_rebuilt_every_substep_
         assert!(
             (base_once[k] - base_every[k]).abs() < 0.005,
             "base {base_once:?} once per step, {base_every:?} every substep"
+        );
+    }
+}
+
+#[test]
+fn relaxing_at_the_last_substep_only_holds_the_joints_as_relaxing_after_every_substep_does() {
+    // Measured: worst gaps 2.98 mm (the last substep) and 3.43 mm (every substep); after 2 s
+    // the joints differ by at most 0.0155 rad and the base by 1.1 mm. Position corrections left
+    // in the momentum would show here as a larger gap or a joint swinging off.
+    let with = |relax_pass| PhysicsConfig {
+        relax_pass,
+        ..PhysicsConfig::default()
+    };
+    let (gap_last, q_last, base_last) = swing_for_2_s(with(RelaxPass::LastSubstep));
+    let (gap_every, q_every, base_every) = swing_for_2_s(with(RelaxPass::EverySubstep));
+    assert!(
+        gap_last < 1.2 * gap_every + 2e-4,
+        "worst joint gap {gap_last} m relaxing at the last substep, {gap_every} m every substep"
+    );
+    for k in 0..12 {
+        assert!(
+            (q_last[k] - q_every[k]).abs() < 0.03,
+            "joint {k}: {} rad relaxing at the last substep, {} rad every substep",
+            q_last[k],
+            q_every[k]
+        );
+    }
+    for k in 0..3 {
+        assert!(
+            (base_last[k] - base_every[k]).abs() < 0.005,
+            "base {base_last:?} relaxing at the last substep, {base_every:?} every substep"
         );
     }
 }
