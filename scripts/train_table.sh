@@ -8,8 +8,8 @@
 #   scripts/train_table.sh [--out DIR] [--minutes LOCOMOTION,TEACHER,STUDENT]
 #                          [--trajectories N] [--threads N] [--mirror MODE] [--smoke]
 #
-# Defaults: --out runs/table, --minutes 20,20,30 (63 min on the project's 2-core Zen 5 VM, where
-# they reach teacher 100 % and student 99.9 % T-10s; docs/training.md; on a CPU three times
+# Defaults: --out runs/table, --minutes 20,20,30 (57 min on the project's 2-core Zen 5 VM, where
+# they reach teacher and student 100 % T-10s; docs/training.md; on a CPU three times
 # slower per sample: --minutes 50,33,65), --trajectories 1000 per task (the paper's 8,000:
 # --trajectories 8000, about 19 min a policy here), --threads 2, --mirror off (PPO's left-right symmetry for the locomotion
 # and teacher stages: off, augment, loss or both; `train --mirror`). --smoke runs every stage

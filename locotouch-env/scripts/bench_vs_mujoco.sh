@@ -5,14 +5,15 @@
 #
 # RELEASED_BIN=<path>: a second bench_scene binary (for example one built against the released
 # rapier3d, as `cargo add locotouch-env` gives it: scripts/build_released.sh) timed in the same
-# rounds, with its own ratio. ROUNDS=<n> (default 3).
+# rounds, with its own ratio. BEFORE=<path>: another bench_scene binary (for example one built
+# before a change) timed in the same rounds, with its own ratio. ROUNDS=<n> (default 3).
 set -euo pipefail
 here="$(cd "$(dirname "$0")/.." && pwd)"
 peer="${PEER_DIR:-$here/../../shared/peers/mujoco}"
 rounds="${ROUNDS:-3}"
 cargo build --release -q -p locotouch-env --example bench_scene
 bin="${CARGO_TARGET_DIR:-$here/../target}/release/examples/bench_scene"
-ours=(); theirs=(); released=()
+ours=(); theirs=(); released=(); before=()
 # The peer's version goes with its figure: MuJoCo 4.2.0 steps this scene 12-14 % faster than 4.1.0.
 echo "peer: mujoco $(python3 -c 'import mujoco; print(mujoco.__version__)')"
 for _ in $(seq "$rounds"); do
@@ -24,6 +25,11 @@ for _ in $(seq "$rounds"); do
     released+=("$x")
     line="$line  locotouch(released rapier) $x"
   fi
+  if [ -n "${BEFORE:-}" ]; then
+    x=$("$BEFORE" | awk '/^physics_steps_per_s/ {print $2}')
+    before+=("$x")
+    line="$line  locotouch(before) $x"
+  fi
   echo "$line"
   theirs+=("$m"); ours+=("$r")
 done
@@ -32,4 +38,8 @@ python3 -c "print(f'median ratio (locotouch / mujoco): {$(med "${ours[@]}") / $(
 if [ -n "${RELEASED_BIN:-}" ]; then
   python3 -c "print(f'median ratio (locotouch on the released rapier / mujoco): {$(med "${released[@]}") / $(med "${theirs[@]}"):.2f}')"
   python3 -c "print(f'median ratio (fork / released rapier): {$(med "${ours[@]}") / $(med "${released[@]}"):.2f}')"
+fi
+if [ -n "${BEFORE:-}" ]; then
+  python3 -c "print(f'median ratio (locotouch before / mujoco): {$(med "${before[@]}") / $(med "${theirs[@]}"):.2f}')"
+  python3 -c "print(f'median ratio (locotouch / before): {$(med "${ours[@]}") / $(med "${before[@]}"):.2f}')"
 fi
