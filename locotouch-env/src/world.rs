@@ -97,8 +97,8 @@ pub enum RelaxPass {
     /// At the step's last substep only, as PhysX's TGS solver (the authors' simulator) runs its
     /// velocity iterations once per step after its position iterations: the earlier substeps
     /// carry the biased velocities into the next one, whose biased pass measures the position
-    /// error anew, and solve friction in their biased pass. About a seventh less cost per
-    /// physics step on the MuJoCo peer's scene than [`Self::EverySubstep`], with the joints held
+    /// error anew, and solve friction in their biased pass. 1.12x the physics steps per second
+    /// of [`Self::EverySubstep`] on the MuJoCo peer's scene, with the joints held
     /// as tightly (`tests/physics.rs`) and the shipped policies' scores unchanged
     /// (docs/performance.md).
     #[default]
