@@ -14,19 +14,20 @@ rounds="${ROUNDS:-3}"
 cargo build --release -q -p locotouch-env --example bench_scene
 bin="${CARGO_TARGET_DIR:-$here/../target}/release/examples/bench_scene"
 ours=(); theirs=(); released=(); before=()
+steps_per_s() { "$1" | awk '/^physics_steps_per_s/ {print $2}'; }
 # The peer's version goes with its figure: MuJoCo 4.2.0 steps this scene 12-14 % faster than 4.1.0.
 echo "peer: mujoco $(python3 -c 'import mujoco; print(mujoco.__version__)')"
 for _ in $(seq "$rounds"); do
   m=$(cd "$peer" && python3 bench.py | sed -E 's/.*: ([0-9,]+) physics steps.*/\1/' | tr -d ,)
-  r=$("$bin" | awk '/^physics_steps_per_s/ {print $2}')
+  r=$(steps_per_s "$bin")
   line="mujoco $m  locotouch $r"
   if [ -n "${RELEASED_BIN:-}" ]; then
-    x=$("$RELEASED_BIN" | awk '/^physics_steps_per_s/ {print $2}')
+    x=$(steps_per_s "$RELEASED_BIN")
     released+=("$x")
     line="$line  locotouch(released rapier) $x"
   fi
   if [ -n "${BEFORE:-}" ]; then
-    x=$("$BEFORE" | awk '/^physics_steps_per_s/ {print $2}')
+    x=$(steps_per_s "$BEFORE")
     before+=("$x")
     line="$line  locotouch(before) $x"
   fi

@@ -36,8 +36,9 @@
 //! rows once per physics step ([`PhysicsConfig::joint_rows`]) and relaxes once per step
 //! ([`PhysicsConfig::relax_pass`]); on the release every pair is predicted over
 //! `contact_prediction_m`, the rows are rebuilt and relaxed every substep
-//! ([`PhysicsConfig::joint_rows_in_effect`], [`PhysicsConfig::relax_pass_in_effect`]). The task, the robot, the contacts and the solver
-//! are the same; the rollouts' bits, and the speed, differ.
+//! ([`PhysicsConfig::joint_rows_in_effect`], [`PhysicsConfig::relax_pass_in_effect`]). The
+//! task, the robot, the contacts and the solver are the same; the rollouts' bits, and the
+//! speed, differ.
 
 use std::collections::HashMap;
 use std::path::Path;

@@ -74,6 +74,37 @@ fn swing_for_2_s(physics: PhysicsConfig) -> (f32, [f32; 12], [f32; 3]) {
     (worst_gap, s.q, s.base_pos_w)
 }
 
+/// Swings the Go1 under `scheme` and under `reference` (`swing_for_2_s`) and asserts that
+/// `scheme` holds the joints as tightly (worst gap within 1.2x + 0.2 mm of the reference's)
+/// and ends where the reference does: every joint within `joint_tol_rad`, the base within 5 mm.
+/// The names describe the two in the messages.
+fn assert_swings_as(
+    (scheme, scheme_name): (PhysicsConfig, &str),
+    (reference, reference_name): (PhysicsConfig, &str),
+    joint_tol_rad: f32,
+) {
+    let (gap, q, base) = swing_for_2_s(scheme);
+    let (gap_ref, q_ref, base_ref) = swing_for_2_s(reference);
+    assert!(
+        gap < 1.2 * gap_ref + 2e-4,
+        "worst joint gap {gap} m {scheme_name}, {gap_ref} m {reference_name}"
+    );
+    for k in 0..12 {
+        assert!(
+            (q[k] - q_ref[k]).abs() < joint_tol_rad,
+            "joint {k}: {} rad {scheme_name}, {} rad {reference_name}",
+            q[k],
+            q_ref[k]
+        );
+    }
+    for k in 0..3 {
+        assert!(
+            (base[k] - base_ref[k]).abs() < 0.005,
+            "base {base:?} {scheme_name}, {base_ref:?} {reference_name}"
+        );
+    }
+}
+
 #[test]
 fn joint_rows_built_once_per_step_hold_the_joints_as_rows_rebuilt_every_substep_do() {
     // Measured (relaxing at the last substep, the default): worst gaps 2.98 mm (once per step)
@@ -84,26 +115,11 @@ fn joint_rows_built_once_per_step_hold_the_joints_as_rows_rebuilt_every_substep_
         joint_rows,
         ..PhysicsConfig::default()
     };
-    let (gap_once, q_once, base_once) = swing_for_2_s(with(JointRowUpdate::OncePerStep));
-    let (gap_every, q_every, base_every) = swing_for_2_s(with(JointRowUpdate::EverySubstep));
-    assert!(
-        gap_once < 1.2 * gap_every + 2e-4,
-        "worst joint gap {gap_once} m once per step, {gap_every} m every substep"
+    assert_swings_as(
+        (with(JointRowUpdate::OncePerStep), "once per step"),
+        (with(JointRowUpdate::EverySubstep), "every substep"),
+        0.02,
     );
-    for k in 0..12 {
-        assert!(
-            (q_once[k] - q_every[k]).abs() < 0.02,
-            "joint {k}: {} rad once per step, {} rad every substep",
-            q_once[k],
-            q_every[k]
-        );
-    }
-    for k in 0..3 {
-        assert!(
-            (base_once[k] - base_every[k]).abs() < 0.005,
-            "base {base_once:?} once per step, {base_every:?} every substep"
-        );
-    }
 }
 
 #[test]
@@ -115,26 +131,11 @@ fn relaxing_at_the_last_substep_only_holds_the_joints_as_relaxing_after_every_su
         relax_pass,
         ..PhysicsConfig::default()
     };
-    let (gap_last, q_last, base_last) = swing_for_2_s(with(RelaxPass::LastSubstep));
-    let (gap_every, q_every, base_every) = swing_for_2_s(with(RelaxPass::EverySubstep));
-    assert!(
-        gap_last < 1.2 * gap_every + 2e-4,
-        "worst joint gap {gap_last} m relaxing at the last substep, {gap_every} m every substep"
+    assert_swings_as(
+        (with(RelaxPass::LastSubstep), "relaxing at the last substep"),
+        (with(RelaxPass::EverySubstep), "every substep"),
+        0.03,
     );
-    for k in 0..12 {
-        assert!(
-            (q_last[k] - q_every[k]).abs() < 0.03,
-            "joint {k}: {} rad relaxing at the last substep, {} rad every substep",
-            q_last[k],
-            q_every[k]
-        );
-    }
-    for k in 0..3 {
-        assert!(
-            (base_last[k] - base_every[k]).abs() < 0.005,
-            "base {base_last:?} relaxing at the last substep, {base_every:?} every substep"
-        );
-    }
 }
 
 #[test]
